@@ -1,0 +1,42 @@
+cmake_minimum_required(VERSION 3.20)
+# C is enabled because CapnProto's find module needs a C compiler (see PITFALLS.md).
+project(dragsim C CXX)
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+if(NOT CMAKE_BUILD_TYPE)
+  set(CMAKE_BUILD_TYPE Release)
+endif()
+# Determinism (ARCHITECTURE.md P4): no FMA contraction, no fast-math, SSE2 doubles.
+set(CMAKE_CXX_FLAGS_RELEASE "-O2")
+add_compile_options(-ffp-contract=off -fno-fast-math -Wall -Wextra)
+if(CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64")
+  add_compile_options(-msse2 -mfpmath=sse)
+endif()
+
+find_package(OpenMP REQUIRED COMPONENTS CXX)
+find_package(Eigen3 REQUIRED NO_MODULE)
+find_package(tomlplusplus REQUIRED)
+find_package(CLI11 REQUIRED)
+find_package(nlohmann_json REQUIRED)
+
+file(GLOB ENGINE_SOURCES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/engine/*.cpp)
+add_library(dragsim_engine STATIC ${ENGINE_SOURCES})
+target_include_directories(dragsim_engine PUBLIC ${CMAKE_SOURCE_DIR})
+target_link_libraries(dragsim_engine PUBLIC OpenMP::OpenMP_CXX)
+
+file(GLOB SCENARIO_SOURCES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/tools/src/*.cpp)
+list(FILTER SCENARIO_SOURCES EXCLUDE REGEX "main\\.cpp$")
+add_library(dragsim_app STATIC ${SCENARIO_SOURCES})
+target_link_libraries(dragsim_app PUBLIC dragsim_engine tomlplusplus::tomlplusplus
+                      nlohmann_json::nlohmann_json)
+
+add_executable(dragsim tools/src/main.cpp)
+target_link_libraries(dragsim PRIVATE dragsim_app CLI11::CLI11)
+set_target_properties(dragsim PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR})
+
+include(CTest)
+if(BUILD_TESTING)
+  add_subdirectory(tests)
+endif()

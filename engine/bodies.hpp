@@ -1,0 +1,46 @@
+// Struct-of-arrays state of all bodies, indexed by particle id. Body 0 is the tracer when
+// the scene has one. Everything the next step reads is here or in the contact springs:
+// positions, velocities, angular velocities and the forces of the last evaluation (the
+// first half-kick of velocity Verlet uses them).
+#pragma once
+#include <cstddef>
+#include <cstdint>
+#include <vector>
+
+namespace dragsim {
+
+struct Bodies {
+  // Dynamic state (hashed into the state digest, saved in checkpoints).
+  std::vector<double> x, y;          // position, wrapped into the box
+  std::vector<std::int32_t> image_x, image_y;  // periodic images crossed (unwrapped = x + image_x lx)
+  std::vector<double> vx, vy;        // velocity
+  std::vector<double> omega;         // angular velocity (counter-clockwise)
+  std::vector<double> fx, fy;        // force of the last evaluation (contacts + external)
+  std::vector<double> torque;        // contact torque of the last evaluation
+  // Constant properties.
+  std::vector<double> radius;
+  std::vector<double> mass;
+  std::vector<double> inv_mass;      // 0 for a body whose velocity is prescribed
+  std::vector<double> inertia;       // I = m d^2 / 8 (a uniform disk)
+
+  std::size_t size() const { return x.size(); }
+
+  void add(double px, double py, double diameter, double body_mass) {
+    x.push_back(px);
+    y.push_back(py);
+    image_x.push_back(0);
+    image_y.push_back(0);
+    vx.push_back(0.0);
+    vy.push_back(0.0);
+    omega.push_back(0.0);
+    fx.push_back(0.0);
+    fy.push_back(0.0);
+    torque.push_back(0.0);
+    radius.push_back(0.5 * diameter);
+    mass.push_back(body_mass);
+    inv_mass.push_back(1.0 / body_mass);
+    inertia.push_back(body_mass * diameter * diameter / 8.0);
+  }
+};
+
+}  // namespace dragsim

@@ -1,0 +1,163 @@
+// Verlet-list construction. Rebuild timing is invisible in the results: only touching
+// pairs produce force, springs travel with their (first, second) key, and each body's
+// incident pairs are ordered by partner id. Serial and allocation-free once warmed up.
+#include "engine/contact_list.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <stdexcept>
+
+namespace dragsim {
+namespace {
+
+struct CellGrid {
+  int nx = 1, ny = 1;
+  double inv_size_x = 0.0, inv_size_y = 0.0;
+  int cell_x(double x) const { return std::clamp(static_cast<int>(x * inv_size_x), 0, nx - 1); }
+  int cell_y(double y) const { return std::clamp(static_cast<int>(y * inv_size_y), 0, ny - 1); }
+};
+
+}  // namespace
+
+void ContactList::rebuild(const Bodies& bodies, const Model& model, bool has_tracer) {
+  const std::uint32_t n = static_cast<std::uint32_t>(bodies.size());
+  const std::uint32_t first_grain = has_tracer ? 1 : 0;
+  double max_grain_radius = 0.0;
+  for (std::uint32_t b = first_grain; b < n; ++b)
+    max_grain_radius = std::max(max_grain_radius, bodies.radius[b]);
+  const double cell_size = 2.0 * max_grain_radius + model.skin;
+  const bool periodic_y = model.y_boundary == YBoundary::periodic;
+
+  CellGrid grid;
+  grid.nx = std::max(1, static_cast<int>(model.box_x / cell_size));
+  grid.ny = std::max(1, static_cast<int>(model.box_y / cell_size));
+  if (grid.nx < 3 || (periodic_y && grid.ny < 3))
+    throw std::invalid_argument("box too small for the neighbour cells: it must span at least "
+                                "3 cells of " + std::to_string(cell_size) + " d per periodic axis");
+  grid.inv_size_x = grid.nx / model.box_x;
+  grid.inv_size_y = grid.ny / model.box_y;
+  const int cell_count = grid.nx * grid.ny;
+
+  // Counting sort of grains into cells, ascending id inside each cell.
+  cell_start_.assign(cell_count + 1, 0);
+  for (std::uint32_t b = first_grain; b < n; ++b)
+    ++cell_start_[grid.cell_y(bodies.y[b]) * grid.nx + grid.cell_x(bodies.x[b]) + 1];
+  for (int c = 0; c < cell_count; ++c) cell_start_[c + 1] += cell_start_[c];
+  cell_bodies_.resize(n - first_grain);
+  {
+    std::vector<std::uint32_t>& fill = row_;
+    fill.assign(cell_start_.begin(), cell_start_.end() - 1);
+    for (std::uint32_t b = first_grain; b < n; ++b)
+      cell_bodies_[fill[grid.cell_y(bodies.y[b]) * grid.nx + grid.cell_x(bodies.x[b])]++] = b;
+  }
+
+  new_first_.clear();
+  new_second_.clear();
+  auto within = [&](std::uint32_t a, std::uint32_t b, double reach) {
+    const double dx = minimum_image(bodies.x[a] - bodies.x[b], model.box_x);
+    const double dy_raw = bodies.y[a] - bodies.y[b];
+    const double dy = periodic_y ? minimum_image(dy_raw, model.box_y) : dy_raw;
+    return dx * dx + dy * dy < reach * reach;
+  };
+  // Visit the grains of the cells in [cx0, cx1] x [cy0, cy1], each cell once.
+  auto visit_cells = [&](int cx0, int cx1, int cy0, int cy1, auto&& visit) {
+    if (cx1 - cx0 + 1 >= grid.nx) { cx0 = 0; cx1 = grid.nx - 1; }
+    if (periodic_y) {
+      if (cy1 - cy0 + 1 >= grid.ny) { cy0 = 0; cy1 = grid.ny - 1; }
+    } else {
+      cy0 = std::max(cy0, 0);
+      cy1 = std::min(cy1, grid.ny - 1);
+    }
+    for (int cy = cy0; cy <= cy1; ++cy) {
+      const int wy = (cy % grid.ny + grid.ny) % grid.ny;
+      for (int cx = cx0; cx <= cx1; ++cx) {
+        const int cell = wy * grid.nx + (cx % grid.nx + grid.nx) % grid.nx;
+        for (std::uint32_t k = cell_start_[cell]; k < cell_start_[cell + 1]; ++k)
+          visit(cell_bodies_[k]);
+      }
+    }
+  };
+
+  for (std::uint32_t a = 0; a < n; ++a) {
+    row_.clear();
+    const bool is_tracer = has_tracer && a == 0;
+    if (is_tracer) {
+      const double reach_max = bodies.radius[0] + max_grain_radius + model.skin;
+      const int cx0 = static_cast<int>(std::floor((bodies.x[0] - reach_max) * grid.inv_size_x));
+      const int cx1 = static_cast<int>(std::floor((bodies.x[0] + reach_max) * grid.inv_size_x));
+      const int cy0 = static_cast<int>(std::floor((bodies.y[0] - reach_max) * grid.inv_size_y));
+      const int cy1 = static_cast<int>(std::floor((bodies.y[0] + reach_max) * grid.inv_size_y));
+      visit_cells(cx0, cx1, cy0, cy1, [&](std::uint32_t b) {
+        if (within(0, b, bodies.radius[0] + bodies.radius[b] + model.skin)) row_.push_back(b);
+      });
+    } else {
+      const int cx = grid.cell_x(bodies.x[a]);
+      const int cy = grid.cell_y(bodies.y[a]);
+      visit_cells(cx - 1, cx + 1, cy - 1, cy + 1, [&](std::uint32_t b) {
+        if (b > a && within(a, b, bodies.radius[a] + bodies.radius[b] + model.skin))
+          row_.push_back(b);
+      });
+    }
+    std::sort(row_.begin(), row_.end());
+    for (std::uint32_t b : row_) {
+      new_first_.push_back(a);
+      new_second_.push_back(b);
+    }
+  }
+
+  // Carry tangential springs over by merging the two sorted pair lists.
+  new_spring_.assign(new_first_.size(), 0.0);
+  for (std::size_t p = 0, q = 0; p < first.size() && q < new_first_.size();) {
+    const auto old_key = (std::uint64_t{first[p]} << 32) | second[p];
+    const auto new_key = (std::uint64_t{new_first_[q]} << 32) | new_second_[q];
+    if (old_key < new_key) {
+      ++p;
+    } else if (new_key < old_key) {
+      ++q;
+    } else {
+      new_spring_[q++] = tangential_spring[p++];
+    }
+  }
+  first.swap(new_first_);
+  second.swap(new_second_);
+  tangential_spring.swap(new_spring_);
+
+  // Incidence lists. Pairs are visited in (first, second) order, so body b receives its
+  // partners below b first (as second) and then those above b (as first): ascending.
+  offsets.assign(n + 1, 0);
+  for (std::size_t k = 0; k < first.size(); ++k) {
+    ++offsets[first[k] + 1];
+    ++offsets[second[k] + 1];
+  }
+  for (std::uint32_t b = 0; b < n; ++b) offsets[b + 1] += offsets[b];
+  incident.resize(2 * first.size());
+  row_.assign(offsets.begin(), offsets.end() - 1);
+  for (std::uint32_t k = 0; k < first.size(); ++k) {
+    incident[row_[first[k]]++] = k << 1;
+    incident[row_[second[k]]++] = (k << 1) | 1u;
+  }
+
+  x_at_build_ = bodies.x;
+  y_at_build_ = bodies.y;
+  image_x_at_build_ = bodies.image_x;
+  image_y_at_build_ = bodies.image_y;
+  ++rebuilds_;
+}
+
+bool ContactList::needs_rebuild(const Bodies& bodies, const Model& model, int threads) const {
+  if (x_at_build_.size() != bodies.size()) return true;
+  const double limit = 0.25 * model.skin * model.skin;  // (skin / 2)^2
+  const long n = static_cast<long>(bodies.size());
+  bool moved = false;
+#pragma omp parallel for num_threads(threads) schedule(static) reduction(|| : moved)
+  for (long b = 0; b < n; ++b) {
+    const double dx = (bodies.x[b] - x_at_build_[b]) +
+                      model.box_x * (bodies.image_x[b] - image_x_at_build_[b]);
+    const double dy = (bodies.y[b] - y_at_build_[b]) +
+                      model.box_y * (bodies.image_y[b] - image_y_at_build_[b]);
+    moved = moved || (dx * dx + dy * dy > limit);
+  }
+  return moved;
+}
+
+}  // namespace dragsim

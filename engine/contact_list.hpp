@@ -1,0 +1,52 @@
+// Candidate contact pairs: a cell list plus a Verlet list with a skin, and the tangential
+// spring of every pair. Pairs are kept in canonical order (first < second, sorted), and
+// each body's incident pairs are listed by ascending partner id, so force sums never
+// depend on when the list was rebuilt or on the thread count. The tracer (body 0, when
+// present) does not set the cell size: it queries the cells its disk covers.
+#pragma once
+#include <cstdint>
+#include <vector>
+
+#include "engine/bodies.hpp"
+#include "engine/model.hpp"
+
+namespace dragsim {
+
+class ContactList {
+ public:
+  // Pairs, sorted by (first, second) with first < second.
+  std::vector<std::uint32_t> first, second;
+  std::vector<double> tangential_spring;  // xi along t = e_z x n; 0 while not touching
+
+  // Incidence: for body b, entries offsets[b] .. offsets[b+1] of `incident` hold
+  // (pair index << 1) | (b is the pair's second body), by ascending partner id.
+  std::vector<std::uint32_t> offsets;
+  std::vector<std::uint32_t> incident;
+
+  // Rebuild from scratch, carrying each surviving pair's tangential spring over.
+  void rebuild(const Bodies& bodies, const Model& model, bool has_tracer);
+  // True once some body has moved more than half the skin since the last rebuild.
+  bool needs_rebuild(const Bodies& bodies, const Model& model, int threads) const;
+
+  std::size_t size() const { return first.size(); }
+  long rebuild_count() const { return rebuilds_; }
+
+ private:
+  std::vector<double> x_at_build_, y_at_build_;
+  std::vector<std::int32_t> image_x_at_build_, image_y_at_build_;
+  // Scratch, kept to avoid allocation at every rebuild.
+  std::vector<std::uint32_t> cell_start_, cell_bodies_, row_;
+  std::vector<std::uint32_t> new_first_, new_second_;
+  std::vector<double> new_spring_;
+  long rebuilds_ = 0;
+};
+
+// Minimum-image separation along a periodic axis of length box.
+inline double minimum_image(double d, double box) {
+  const double half = 0.5 * box;
+  if (d > half) return d - box;
+  if (d < -half) return d + box;
+  return d;
+}
+
+}  // namespace dragsim

@@ -1,0 +1,41 @@
+// Overlap-free bidisperse packings at a target area fraction (O'Hern protocol): random
+// positions, then the harmonic overlap energy minimised with FIRE. Deterministic for a seed.
+// Never hangs: an unreachable phi (at or above jamming) ends in PackingError after a budget.
+#pragma once
+#include <cstdint>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+namespace dragsim {
+
+struct PackingRequest {
+  double box_x = 210.0;            // periodic in x
+  double box_y = 105.0;
+  bool walls_y = true;             // flat walls at y = 0 and y = box_y; else periodic in y
+  double tracer_diameter = 10.0;   // 0: no tracer. The tracer sits fixed at the box centre.
+  int grain_count = 0;             // even; half small, half large
+  double small_diameter = 1.0;
+  double large_diameter = 1.4;
+  double max_overlap = 1e-6;       // stop when every overlap (pair, wall, tracer) is below this
+  long max_iterations = 2000000;   // FIRE budget; exceeding it throws PackingError
+  std::uint64_t seed = 1;
+};
+
+struct Packing {
+  std::vector<double> x, y, diameter;  // grains only (no tracer), spatially sorted
+  long iterations = 0;                 // FIRE iterations used
+  double largest_overlap = 0.0;        // realised largest overlap, in d
+};
+
+struct PackingError : std::runtime_error {
+  using std::runtime_error::runtime_error;
+};
+
+Packing make_packing(const PackingRequest& request);
+
+// Largest overlap of a configuration (pairs, walls and the tracer at the box centre).
+double largest_overlap(const PackingRequest& geometry, const std::vector<double>& x,
+                       const std::vector<double>& y, const std::vector<double>& diameter);
+
+}  // namespace dragsim

@@ -1,0 +1,430 @@
+// Velocity Verlet step (as LAMMPS fix nve/sphere): half-kick, drift, forces from the
+// half-step velocities, half-kick. Fixed order: pair forces go to a buffer in canonical
+// pair order, then each body gathers its pairs by ascending partner id, so threads only
+// split work and never change a sum. No allocation in the step loop except at list
+// rebuilds; no libm call but sqrt on the state path (exp is taken once, at setup).
+#include "engine/simulation.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+#include <stdexcept>
+
+namespace dragsim {
+
+Simulation::Simulation(const Model& model, Bodies bodies, bool has_tracer, int threads)
+    : model_(model), bodies_(std::move(bodies)), has_tracer_(has_tracer) {
+  set_threads(threads);
+  const std::size_t n = bodies_.size();
+  if (n == 0) throw std::invalid_argument("a scene needs at least one body");
+  if (!(model_.dt > 0.0)) throw std::invalid_argument("dt must be positive");
+  wall_spring_bottom_.assign(n, 0.0);
+  wall_spring_top_.assign(n, 0.0);
+  wall_fx_.assign(n, 0.0);
+  plate_fx_.assign(n, 0.0);
+  spin_decay_.resize(n);
+  spin_gain_.resize(n);
+  const double h = 0.5 * model_.dt;
+  for (std::size_t b = 0; b < n; ++b) {
+    double zeta = model_.rolling_resistance;
+    const bool tracer = has_tracer_ && b == 0;
+    if (tracer && model_.tracer_rotation == TracerRotation::free) zeta = 0.0;
+    if (tracer && model_.tracer_rotation == TracerRotation::fixed) {
+      spin_decay_[b] = 0.0;  // omega stays exactly zero
+      spin_gain_[b] = 0.0;
+      bodies_.omega[b] = 0.0;
+      continue;
+    }
+    const double inertia = bodies_.inertia[b];
+    if (zeta > 0.0) {
+      // Exact solution of I dw/dt = T - zeta w over h with T held fixed (MODEL.md).
+      const double decay = std::exp(-zeta * h / inertia);
+      spin_decay_[b] = decay;
+      spin_gain_[b] = (1.0 - decay) / zeta;
+    } else {
+      spin_decay_[b] = 1.0;  // the zeta -> 0 limit, taken explicitly
+      spin_gain_[b] = h / inertia;
+    }
+  }
+  if (has_tracer_ && model_.tracer_drive == TracerDrive::velocity) {
+    bodies_.inv_mass[0] = 0.0;  // prescribed velocity: contact forces do not move it
+    bodies_.vx[0] = -model_.tracer_velocity;
+    bodies_.vy[0] = 0.0;
+  }
+  if (has_tracer_ && model_.tracer_drive == TracerDrive::force && model_.tracer_force != 0.0)
+    external_.push_back({0, -model_.tracer_force, 0.0});
+  contacts_.rebuild(bodies_, model_, has_tracer_);
+  evaluate_forces();
+}
+
+void Simulation::add_external_force(std::uint32_t body, double fx, double fy) {
+  if (body >= bodies_.size()) throw std::out_of_range("external force on a missing body");
+  external_.push_back({body, fx, fy});
+  bodies_.fx[body] += fx;  // keep the stored force consistent with the new total
+  bodies_.fy[body] += fy;
+}
+
+template <bool Friction>
+void Simulation::evaluate_pair_forces() {
+  const long pairs = static_cast<long>(contacts_.size());
+  pair_fx_.resize(pairs);
+  pair_fy_.resize(pairs);
+  if (Friction) pair_ft_.resize(pairs);
+  const Bodies& b = bodies_;
+  const std::uint32_t* first = contacts_.first.data();
+  const std::uint32_t* second = contacts_.second.data();
+  double* spring = contacts_.tangential_spring.data();
+  const double kn = model_.normal_stiffness, eta_n = model_.normal_damping;
+  const double kt = model_.tangential_stiffness, eta_t = model_.tangential_damping;
+  const double mu = model_.grain_friction, dt = model_.dt;
+  const double lx = model_.box_x, ly = model_.box_y;
+  const bool periodic_y = model_.y_boundary == YBoundary::periodic;
+  const bool clip = model_.clip_normal_force;
+
+#pragma omp parallel for num_threads(threads_) schedule(static)
+  for (long k = 0; k < pairs; ++k) {
+    const std::uint32_t i = first[k], j = second[k];
+    const double dx = minimum_image(b.x[i] - b.x[j], lx);
+    const double dy_raw = b.y[i] - b.y[j];
+    const double dy = periodic_y ? minimum_image(dy_raw, ly) : dy_raw;
+    const double reach = b.radius[i] + b.radius[j];
+    const double r2 = dx * dx + dy * dy;
+    if (r2 >= reach * reach) {  // not touching: exactly +0, and the spring forgets
+      pair_fx_[k] = 0.0;
+      pair_fy_[k] = 0.0;
+      if (Friction) {
+        pair_ft_[k] = 0.0;
+        spring[k] = 0.0;
+      }
+      continue;
+    }
+    const double r = std::sqrt(r2);
+    // Coincident centres have no normal; push along +x rather than divide by zero.
+    const double nx = r > 0.0 ? dx / r : 1.0, ny = r > 0.0 ? dy / r : 0.0;
+    const double overlap = reach - r;
+    const double dvx = b.vx[i] - b.vx[j], dvy = b.vy[i] - b.vy[j];
+    double fn = kn * overlap - eta_n * (dvx * nx + dvy * ny);
+    if (clip && fn < 0.0) fn = 0.0;
+    double fx = fn * nx, fy = fn * ny;
+    if (Friction) {
+      // t = e_z x n; contact-point slip v_t = v_ij . t - (R_i w_i + R_j w_j).
+      const double tx = -ny, ty = nx;
+      const double slip = dvx * tx + dvy * ty - (b.radius[i] * b.omega[i] + b.radius[j] * b.omega[j]);
+      double xi = spring[k] + slip * dt;
+      double ft = -kt * xi - eta_t * slip;
+      const double limit = mu * std::fabs(fn);
+      if (std::fabs(ft) > limit) {  // sliding: Coulomb force, spring rescaled (Cundall-Strack)
+        ft = ft > 0.0 ? limit : -limit;
+        xi = -(ft + eta_t * slip) / kt;
+      }
+      spring[k] = xi;
+      pair_ft_[k] = ft;
+      fx += ft * tx;
+      fy += ft * ty;
+    }
+    pair_fx_[k] = fx;
+    pair_fy_[k] = fy;
+  }
+}
+
+namespace {
+
+// One flat wall contact, in the wall's own frame: n points into the body, t = e_z x n.
+// Returns the normal and tangential force components and updates the spring.
+struct WallForce { double fn, ft; };
+inline WallForce wall_contact(double overlap, double normal_velocity, double slip,
+                              double& spring, const Model& m) {
+  double fn = m.normal_stiffness * overlap - m.normal_damping * normal_velocity;
+  if (m.clip_normal_force && fn < 0.0) fn = 0.0;
+  double ft = 0.0;
+  if (m.wall_friction > 0.0) {
+    double xi = spring + slip * m.dt;
+    ft = -m.tangential_stiffness * xi - m.tangential_damping * slip;
+    const double limit = m.wall_friction * std::fabs(fn);
+    if (std::fabs(ft) > limit) {
+      ft = ft > 0.0 ? limit : -limit;
+      xi = -(ft + m.tangential_damping * slip) / m.tangential_stiffness;
+    }
+    spring = xi;
+  }
+  return {fn, ft};
+}
+
+}  // namespace
+
+void Simulation::evaluate_forces() {
+  const bool friction = model_.frictional_grains();
+  if (friction)
+    evaluate_pair_forces<true>();
+  else
+    evaluate_pair_forces<false>();
+
+  Bodies& b = bodies_;
+  const long n = static_cast<long>(b.size());
+  const std::uint32_t* offsets = contacts_.offsets.data();
+  const std::uint32_t* incident = contacts_.incident.data();
+  const bool walls = model_.has_walls();
+  const double ly = model_.box_y;
+
+#pragma omp parallel for num_threads(threads_) schedule(static)
+  for (long i = 0; i < n; ++i) {
+    double fx = 0.0, fy = 0.0, ft_sum = 0.0;
+    for (std::uint32_t e = offsets[i]; e < offsets[i + 1]; ++e) {
+      const std::uint32_t k = incident[e] >> 1;
+      if (incident[e] & 1u) {  // this body is the pair's second: Newton's third law
+        fx -= pair_fx_[k];
+        fy -= pair_fy_[k];
+      } else {
+        fx += pair_fx_[k];
+        fy += pair_fy_[k];
+      }
+      if (friction) ft_sum += pair_ft_[k];  // both bodies feel torque -R f_t
+    }
+    double torque = friction ? -b.radius[i] * ft_sum : 0.0;
+    if (walls) {
+      const double r = b.radius[i];
+      double wall_fx = 0.0;
+      const double bottom_overlap = r - b.y[i];
+      if (bottom_overlap > 0.0) {  // n = +e_y, t = -e_x
+        const WallForce w = wall_contact(bottom_overlap, b.vy[i], -b.vx[i] - r * b.omega[i],
+                                         wall_spring_bottom_[i], model_);
+        fx -= w.ft;
+        fy += w.fn;
+        wall_fx -= w.ft;
+        torque -= r * w.ft;
+      } else {
+        wall_spring_bottom_[i] = 0.0;
+      }
+      const double top_overlap = b.y[i] + r - ly;
+      if (top_overlap > 0.0) {  // n = -e_y, t = +e_x
+        const WallForce w = wall_contact(top_overlap, -b.vy[i], b.vx[i] - r * b.omega[i],
+                                         wall_spring_top_[i], model_);
+        fx += w.ft;
+        fy -= w.fn;
+        wall_fx += w.ft;
+        torque -= r * w.ft;
+      } else {
+        wall_spring_top_[i] = 0.0;
+      }
+      wall_fx_[i] = wall_fx;
+    }
+    b.fx[i] = fx;
+    b.fy[i] = fy;
+    b.torque[i] = torque;
+  }
+  if (has_tracer_) {
+    tracer_contact_x_ = b.fx[0];
+    tracer_contact_y_ = b.fy[0];
+  }
+  for (const ExternalForce& e : external_) {
+    b.fx[e.body] += e.fx;
+    b.fy[e.body] += e.fy;
+  }
+}
+
+template <bool PlateFriction>
+void Simulation::half_kick(bool record_plate) {
+  Bodies& b = bodies_;
+  const long n = static_cast<long>(b.size());
+  const double h = 0.5 * model_.dt;
+  const double plate_dv = model_.plate_friction * model_.gravity * h;  // mu g h
+#pragma omp parallel for num_threads(threads_) schedule(static)
+  for (long i = 0; i < n; ++i) {
+    b.omega[i] = b.omega[i] * spin_decay_[i] + b.torque[i] * spin_gain_[i];
+    if (b.inv_mass[i] == 0.0) continue;  // prescribed velocity
+    double vx = b.vx[i] + h * b.fx[i] * b.inv_mass[i];
+    double vy = b.vy[i] + h * b.fy[i] * b.inv_mass[i];
+    if (PlateFriction) {
+      // MODEL.md half-kick rule: remove min(mu g h, |v_pred|) along v_pred. Never reverses
+      // a velocity, and holds a body at rest under small forces (static friction).
+      const double speed = std::sqrt(vx * vx + vy * vy);
+      const double pred_x = vx;
+      if (speed <= plate_dv) {
+        vx = 0.0;
+        vy = 0.0;
+      } else {
+        const double scale = plate_dv / speed;
+        vx -= scale * vx;
+        vy -= scale * vy;
+      }
+      if (record_plate) plate_fx_[i] = b.mass[i] * (vx - pred_x) / h;
+    }
+    b.vx[i] = vx;
+    b.vy[i] = vy;
+  }
+}
+
+void Simulation::drift() {
+  Bodies& b = bodies_;
+  const long n = static_cast<long>(b.size());
+  const double dt = model_.dt, lx = model_.box_x, ly = model_.box_y;
+  const bool periodic_y = model_.y_boundary == YBoundary::periodic;
+#pragma omp parallel for num_threads(threads_) schedule(static)
+  for (long i = 0; i < n; ++i) {
+    double x = b.x[i] + dt * b.vx[i];
+    if (x >= lx) { x -= lx; ++b.image_x[i]; }
+    else if (x < 0.0) { x += lx; --b.image_x[i]; }
+    b.x[i] = x;
+    double y = b.y[i] + dt * b.vy[i];
+    if (periodic_y) {
+      if (y >= ly) { y -= ly; ++b.image_y[i]; }
+      else if (y < 0.0) { y += ly; --b.image_y[i]; }
+    }
+    b.y[i] = y;
+  }
+}
+
+void Simulation::step() {
+  const bool plate = model_.has_plate_friction();
+  if (plate) half_kick<true>(false); else half_kick<false>(false);
+  drift();
+  if (contacts_.needs_rebuild(bodies_, model_, threads_)) contacts_.rebuild(bodies_, model_, has_tracer_);
+  evaluate_forces();
+  if (plate) half_kick<true>(true); else half_kick<false>(true);
+  ++step_;
+}
+
+// ---- Observables: reductions in body-id order, serial, so they never depend on threads.
+
+ForceBalance Simulation::force_balance() const {
+  ForceBalance f;
+  f.tracer_contact_x = tracer_contact_x_;
+  f.tracer_contact_y = tracer_contact_y_;
+  if (model_.has_walls())
+    for (double w : wall_fx_) f.wall_x += w;
+  if (model_.has_plate_friction())
+    for (double p : plate_fx_) f.plate_x += p;
+  return f;
+}
+
+void Simulation::grain_mean_velocity(double& vx, double& vy) const {
+  double px = 0.0, py = 0.0, m = 0.0;
+  for (std::size_t i = has_tracer_ ? 1 : 0; i < bodies_.size(); ++i) {
+    px += bodies_.mass[i] * bodies_.vx[i];
+    py += bodies_.mass[i] * bodies_.vy[i];
+    m += bodies_.mass[i];
+  }
+  vx = m > 0.0 ? px / m : 0.0;
+  vy = m > 0.0 ? py / m : 0.0;
+}
+
+double Simulation::kinetic_energy() const {
+  double e = 0.0;
+  const Bodies& b = bodies_;
+  for (std::size_t i = 0; i < b.size(); ++i)
+    e += 0.5 * b.mass[i] * (b.vx[i] * b.vx[i] + b.vy[i] * b.vy[i]) +
+         0.5 * b.inertia[i] * b.omega[i] * b.omega[i];
+  return e;
+}
+
+double Simulation::elastic_energy() const {
+  const Bodies& b = bodies_;
+  double e = 0.0;
+  const bool periodic_y = model_.y_boundary == YBoundary::periodic;
+  for (std::size_t k = 0; k < contacts_.size(); ++k) {
+    const std::uint32_t i = contacts_.first[k], j = contacts_.second[k];
+    const double dx = minimum_image(b.x[i] - b.x[j], model_.box_x);
+    const double dy = periodic_y ? minimum_image(b.y[i] - b.y[j], model_.box_y) : b.y[i] - b.y[j];
+    const double overlap = b.radius[i] + b.radius[j] - std::sqrt(dx * dx + dy * dy);
+    if (overlap > 0.0) {
+      e += 0.5 * model_.normal_stiffness * overlap * overlap;
+      const double xi = contacts_.tangential_spring[k];
+      e += 0.5 * model_.tangential_stiffness * xi * xi;
+    }
+  }
+  if (model_.has_walls()) {
+    for (std::size_t i = 0; i < b.size(); ++i) {
+      const double low = b.radius[i] - b.y[i], high = b.y[i] + b.radius[i] - model_.box_y;
+      if (low > 0.0) e += 0.5 * model_.normal_stiffness * low * low;
+      if (high > 0.0) e += 0.5 * model_.normal_stiffness * high * high;
+      e += 0.5 * model_.tangential_stiffness *
+           (wall_spring_bottom_[i] * wall_spring_bottom_[i] + wall_spring_top_[i] * wall_spring_top_[i]);
+    }
+  }
+  return e;
+}
+
+double Simulation::largest_overlap() const {
+  const Bodies& b = bodies_;
+  double worst = 0.0;
+  const bool periodic_y = model_.y_boundary == YBoundary::periodic;
+  for (std::size_t k = 0; k < contacts_.size(); ++k) {
+    const std::uint32_t i = contacts_.first[k], j = contacts_.second[k];
+    const double dx = minimum_image(b.x[i] - b.x[j], model_.box_x);
+    const double dy = periodic_y ? minimum_image(b.y[i] - b.y[j], model_.box_y) : b.y[i] - b.y[j];
+    worst = std::max(worst, b.radius[i] + b.radius[j] - std::sqrt(dx * dx + dy * dy));
+  }
+  if (model_.has_walls())
+    for (std::size_t i = 0; i < b.size(); ++i)
+      worst = std::max({worst, b.radius[i] - b.y[i], b.y[i] + b.radius[i] - model_.box_y});
+  return worst;
+}
+
+long Simulation::touching_pairs() const {
+  long count = 0;
+  for (std::size_t k = 0; k < contacts_.size(); ++k) count += pair_fx_[k] != 0.0 || pair_fy_[k] != 0.0;
+  return count;
+}
+
+// ---- Digest: a 64-bit hash over the bit patterns of the state, in particle-id order.
+
+namespace {
+class Hasher {
+ public:
+  void add(std::uint64_t word) {
+    // Multiply-xorshift mixing of each word (as in SplitMix64/Murmur3's finaliser), then a
+    // non-commutative combine, so order and every bit matter.
+    word += 0x9e3779b97f4a7c15ULL;
+    word = (word ^ (word >> 30)) * 0xbf58476d1ce4e5b9ULL;
+    word = (word ^ (word >> 27)) * 0x94d049bb133111ebULL;
+    word ^= word >> 31;
+    state_ = (state_ ^ word) * 0x100000001b3ULL;
+    state_ = (state_ << 29) | (state_ >> 35);
+  }
+  void add(double value) {
+    std::uint64_t bits;
+    std::memcpy(&bits, &value, sizeof bits);
+    add(bits);
+  }
+  void add(const std::vector<double>& values) {
+    for (double v : values) add(v);
+  }
+  std::uint64_t value() const { return state_; }
+
+ private:
+  std::uint64_t state_ = 0xcbf29ce484222325ULL;
+};
+}  // namespace
+
+std::uint64_t Simulation::state_digest() const {
+  Hasher h;
+  const Bodies& b = bodies_;
+  h.add(static_cast<std::uint64_t>(step_));
+  h.add(static_cast<std::uint64_t>(b.size()));
+  h.add(b.x);
+  h.add(b.y);
+  for (std::size_t i = 0; i < b.size(); ++i)
+    h.add((static_cast<std::uint64_t>(static_cast<std::uint32_t>(b.image_x[i])) << 32) |
+          static_cast<std::uint32_t>(b.image_y[i]));
+  h.add(b.vx);
+  h.add(b.vy);
+  h.add(b.omega);
+  h.add(b.fx);
+  h.add(b.fy);
+  h.add(b.torque);
+  h.add(wall_spring_bottom_);
+  h.add(wall_spring_top_);
+  // Tangential springs by (first, second) id pair: only non-zero ones, so the digest does
+  // not depend on which non-touching pairs the Verlet list happens to hold.
+  for (std::size_t k = 0; k < contacts_.size(); ++k) {
+    const double xi = contacts_.tangential_spring[k];
+    std::uint64_t bits;
+    std::memcpy(&bits, &xi, sizeof bits);
+    if (bits == 0) continue;
+    h.add((std::uint64_t{contacts_.first[k]} << 32) | contacts_.second[k]);
+    h.add(bits);
+  }
+  return h.value();
+}
+
+}  // namespace dragsim

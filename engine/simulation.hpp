@@ -1,0 +1,78 @@
+// The DEM engine: bodies, contacts and a velocity Verlet step, in a fixed order that does
+// not depend on the thread count. Knows nothing about files. See MODEL.md for the physics.
+#pragma once
+#include <cstdint>
+#include <vector>
+
+#include "engine/bodies.hpp"
+#include "engine/contact_list.hpp"
+#include "engine/model.hpp"
+
+namespace dragsim {
+
+// Forces on the tracer and the x-momentum sinks, at the last force evaluation.
+struct ForceBalance {
+  double tracer_contact_x = 0.0, tracer_contact_y = 0.0;  // contacts on the tracer
+  double wall_x = 0.0;    // tangential wall forces on all bodies, along x
+  double plate_x = 0.0;   // plate friction on all bodies, along x (last half-kick)
+};
+
+class Simulation {
+ public:
+  // bodies: body 0 is the tracer when has_tracer. Forces are evaluated at once, so the
+  // first half-kick of the first step uses F(x0, v0).
+  Simulation(const Model& model, Bodies bodies, bool has_tracer, int threads = 1);
+
+  void step();
+  void run(long steps) {
+    for (long s = 0; s < steps; ++s) step();
+  }
+
+  // A constant extra force on one body (the tracer's F_ex is one; tests add loads).
+  void add_external_force(std::uint32_t body, double fx, double fy);
+  void set_threads(int threads) { threads_ = threads < 1 ? 1 : threads; }
+
+  const Model& model() const { return model_; }
+  const Bodies& bodies() const { return bodies_; }
+  const ContactList& contacts() const { return contacts_; }
+  bool has_tracer() const { return has_tracer_; }
+  long step_count() const { return step_; }
+  double time() const { return step_ * model_.dt; }
+  int threads() const { return threads_; }
+
+  ForceBalance force_balance() const;
+  // Mass-weighted mean velocity of the grains (all bodies but the tracer).
+  void grain_mean_velocity(double& vx, double& vy) const;
+  double kinetic_energy() const;        // translational + rotational, all bodies
+  double elastic_energy() const;        // normal and tangential springs, walls included
+  double largest_overlap() const;       // over touching pairs and walls
+  long touching_pairs() const;
+
+  // 64-bit digest of the full dynamic state in particle-id order (no timing in it).
+  std::uint64_t state_digest() const;
+
+ private:
+  template <bool Friction> void evaluate_pair_forces();
+  void evaluate_forces();
+  template <bool PlateFriction> void half_kick(bool record_plate);
+  void drift();
+
+  Model model_;
+  Bodies bodies_;
+  bool has_tracer_;
+  int threads_;
+  long step_ = 0;
+  ContactList contacts_;
+  // Per-pair force buffer (canonical pair order), gathered per body in a fixed order.
+  std::vector<double> pair_fx_, pair_fy_, pair_ft_;
+  // Per-body wall springs and the x-forces of the walls and plate (for the balance).
+  std::vector<double> wall_spring_bottom_, wall_spring_top_;
+  std::vector<double> wall_fx_, plate_fx_;
+  // Rolling resistance over a half-kick h: omega <- omega * decay + torque * gain.
+  std::vector<double> spin_decay_, spin_gain_;
+  struct ExternalForce { std::uint32_t body; double fx, fy; };
+  std::vector<ExternalForce> external_;
+  double tracer_contact_x_ = 0.0, tracer_contact_y_ = 0.0;
+};
+
+}  // namespace dragsim

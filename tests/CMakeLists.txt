@@ -1,0 +1,22 @@
+find_package(GTest REQUIRED)
+include(GoogleTest)
+
+# Fast suites: run in CI by tools/test.sh.
+file(GLOB TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/test_*.cpp)
+add_executable(dragsim_tests ${TEST_SOURCES})
+target_link_libraries(dragsim_tests PRIVATE dragsim_app GTest::gtest_main)
+target_compile_definitions(dragsim_tests PRIVATE
+  DRAGSIM_SOURCE_DIR="${CMAKE_SOURCE_DIR}" DRAGSIM_BINARY="$<TARGET_FILE:dragsim>")
+add_dependencies(dragsim_tests dragsim)
+gtest_discover_tests(dragsim_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
+
+# Slow suites (full 210 x 105 box): label "slow"; `tools/test.sh --slow` runs them.
+file(GLOB SLOW_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/slow/test_*.cpp)
+if(SLOW_SOURCES)
+  add_executable(dragsim_slow_tests ${SLOW_SOURCES})
+  target_link_libraries(dragsim_slow_tests PRIVATE dragsim_app GTest::gtest_main)
+  target_compile_definitions(dragsim_slow_tests PRIVATE
+    DRAGSIM_SOURCE_DIR="${CMAKE_SOURCE_DIR}" DRAGSIM_BINARY="$<TARGET_FILE:dragsim>")
+  gtest_discover_tests(dragsim_slow_tests DISCOVERY_TIMEOUT 60
+    PROPERTIES LABELS slow TIMEOUT 3600)
+endif()

@@ -1,0 +1,67 @@
+#include "tools/src/statistics.hpp"
+
+#include <cmath>
+
+namespace dragsim {
+
+std::size_t mser5_truncation(const std::vector<double>& series) {
+  constexpr std::size_t batch = 5;
+  const std::size_t nb = series.size() / batch;
+  if (nb < 4) return 0;
+  std::vector<double> means(nb);
+  for (std::size_t b = 0; b < nb; ++b) {
+    double s = 0.0;
+    for (std::size_t k = 0; k < batch; ++k) s += series[b * batch + k];
+    means[b] = s / batch;
+  }
+  // Suffix sums give each truncation's mean and variance in O(1).
+  std::vector<double> sum(nb + 1, 0.0), sum2(nb + 1, 0.0);
+  for (std::size_t b = nb; b-- > 0;) {
+    sum[b] = sum[b + 1] + means[b];
+    sum2[b] = sum2[b + 1] + means[b] * means[b];
+  }
+  std::size_t best = 0;
+  double best_score = INFINITY;
+  for (std::size_t d = 0; d <= nb / 2; ++d) {
+    const double m = static_cast<double>(nb - d);
+    const double mean = sum[d] / m;
+    const double ss = sum2[d] - m * mean * mean;
+    const double score = ss / (m * m);
+    if (score < best_score) {
+      best_score = score;
+      best = d;
+    }
+  }
+  return best * batch;
+}
+
+BlockMean block_average(const std::vector<double>& series, std::size_t begin, std::size_t end,
+                        int blocks) {
+  BlockMean r;
+  const std::size_t n = end > begin ? end - begin : 0;
+  double total = 0.0;
+  for (std::size_t k = begin; k < end; ++k) total += series[k];
+  r.mean = n ? total / n : NAN;
+  const std::size_t per_block = n / blocks;
+  if (per_block < 2) {
+    r.stderr_ = NAN;
+    return r;
+  }
+  r.blocks = blocks;
+  std::vector<double> block_means(blocks);
+  double grand = 0.0;
+  for (int b = 0; b < blocks; ++b) {
+    double s = 0.0;
+    for (std::size_t k = 0; k < per_block; ++k) s += series[begin + b * per_block + k];
+    block_means[b] = s / per_block;
+    grand += block_means[b];
+  }
+  grand /= blocks;
+  double var = 0.0;
+  for (double m : block_means) var += (m - grand) * (m - grand);
+  var /= (blocks - 1);
+  r.stderr_ = std::sqrt(var / blocks);
+  return r;
+}
+
+}  // namespace dragsim

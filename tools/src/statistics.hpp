@@ -1,0 +1,26 @@
+// Time-series statistics for steady-state means: where the transient ends (MSER-5) and
+// the standard error of the mean by block averaging.
+#pragma once
+#include <cstddef>
+#include <vector>
+
+namespace dragsim {
+
+// MSER-5 (White 1997): batch the series into means of 5, and choose the truncation d that
+// minimises the squared standard error of the remaining batches, sum (x - mean)^2 / (n-d)^2,
+// searched over the first half only. Returns the first steady sample index.
+std::size_t mser5_truncation(const std::vector<double>& series);
+
+struct BlockMean {
+  double mean = 0.0;
+  double stderr_ = 0.0;  // NaN when there are too few samples for blocks
+  int blocks = 0;
+};
+
+// Mean of series[begin, end) and its standard error from `blocks` equal blocks:
+// sd(block means) / sqrt(blocks). Blocks much longer than the correlation time make the
+// block means independent; 16 blocks keep the error of the error near 18%.
+BlockMean block_average(const std::vector<double>& series, std::size_t begin, std::size_t end,
+                        int blocks = 16);
+
+}  // namespace dragsim
