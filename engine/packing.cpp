@@ -32,9 +32,12 @@ struct FireParameters {
   double dt_shrink = 0.5;         // f_dec
   double alpha_start = 0.1;
   double alpha_shrink = 0.99;     // f_alpha
-  double dt_start = 0.1;
-  double dt_max = 1.0;            // 10 dt_start
-  double dt_min = 0.002;          // 0.02 dt_start
+  // Semi-implicit Euler is stable for dt < 2 / omega_max; with unit stiffness and masses
+  // omega_max^2 ~ 2 z ~ 12, so dt ~ 0.6. Measured at free-area phi 0.83: dt_max 0.5 to 0.7
+  // converges in ~2e3 iterations, 0.8 or more stalls at 3e4 to 6e4 (FIRE keeps resetting).
+  double dt_start = 0.05;
+  double dt_max = 0.5;            // 10 dt_start
+  double dt_min = 0.001;          // 0.02 dt_start
   double max_step = 0.1;          // no grain moves further per step (as LAMMPS's dmax)
 };
 
@@ -141,11 +144,16 @@ void validate(const PackingRequest& q) {
                 a.grains, a.free, a.free_phi));
 }
 
-// Grains' state in structure-of-arrays form, spatially sorted once so neighbours are close
-// in memory.
+// What the pair loop reads of a neighbour, in one 32-byte record (two per cache line).
+struct Disk {
+  double x, y, radius, unused;
+};
+
+// Grains' state, spatially sorted once so that neighbours are close in memory.
 struct Grains {
   int count = 0;
-  std::vector<double> x, y, radius, vx, vy, fx, fy;
+  std::vector<Disk> disk;
+  std::vector<double> vx, vy, fx, fy;
 };
 
 // Full Verlet list (each pair stored on both grains) with a fixed per-grain capacity, built
@@ -163,26 +171,29 @@ class NeighbourList {
     cell_items_.resize(n);
     cell_index_.resize(n);
     count_.resize(n);
+    start_.resize(n + 1);
     x_ref_.resize(n);
     y_ref_.resize(n);
     capacity_ = 16;
-    index_.resize(static_cast<std::size_t>(n) * capacity_);
+    gathered_.resize(static_cast<std::size_t>(n) * capacity_);
+    index_.reserve(static_cast<std::size_t>(n) * 8);
   }
 
   // Wraps positions into the box (x; y too when periodic) and rebuilds the list.
   void build(Grains& s) {
     const int n = s.count;
     for (int i = 0; i < n; ++i) {
-      s.x[i] = wrap(s.x[i], g_.box_x);
-      if (!g_.walls) s.y[i] = wrap(s.y[i], g_.box_y);
-      x_ref_[i] = s.x[i];
-      y_ref_[i] = s.y[i];
+      Disk& d = s.disk[i];
+      d.x = wrap(d.x, g_.box_x);
+      if (!g_.walls) d.y = wrap(d.y, g_.box_y);
+      x_ref_[i] = d.x;
+      y_ref_[i] = d.y;
     }
     // Counting sort into cells; within a cell grains keep index order.
     std::fill(cell_start_.begin(), cell_start_.end(), 0);
     for (int i = 0; i < n; ++i) {
-      const int c = cell_of(s.y[i], inv_width_y_, cells_y_) * cells_x_ +
-                    cell_of(s.x[i], inv_width_x_, cells_x_);
+      const int c = cell_of(s.disk[i].y, inv_width_y_, cells_y_) * cells_x_ +
+                    cell_of(s.disk[i].x, inv_width_x_, cells_x_);
       cell_index_[i] = c;
       ++cell_start_[c + 1];
     }
@@ -198,8 +209,16 @@ class NeighbourList {
       for (int i = 0; i < n; ++i) overflow = std::max(overflow, gather(s, i));
       if (overflow <= capacity_) break;
       capacity_ = overflow + 8;  // depends only on the configuration: deterministic
-      index_.assign(static_cast<std::size_t>(n) * capacity_, 0);
+      gathered_.assign(static_cast<std::size_t>(n) * capacity_, 0);
     }
+    // Compact rows: the force loop then streams one short array.
+    start_[0] = 0;
+    for (int i = 0; i < n; ++i) start_[i + 1] = start_[i] + count_[i];
+    index_.resize(start_[n]);
+#pragma omp parallel for schedule(static)
+    for (int i = 0; i < n; ++i)
+      std::copy_n(&gathered_[static_cast<std::size_t>(i) * capacity_], count_[i],
+                  &index_[start_[i]]);
   }
 
   // True when some grain may have come within reach of a grain not on its list.
@@ -207,8 +226,8 @@ class NeighbourList {
     return 4.0 * max_displacement_sq > kSkin * kSkin;
   }
 
-  int count(int i) const { return count_[i]; }
-  const int* neighbours(int i) const { return &index_[static_cast<std::size_t>(i) * capacity_]; }
+  const int* begin(int i) const { return index_.data() + start_[i]; }
+  const int* end(int i) const { return index_.data() + start_[i + 1]; }
   double x_ref(int i) const { return x_ref_[i]; }
   double y_ref(int i) const { return y_ref_[i]; }
 
@@ -217,8 +236,8 @@ class NeighbourList {
   // exceed the capacity, then only the count is kept).
   int gather(const Grains& s, int i) {
     const int cx = cell_index_[i] % cells_x_, cy = cell_index_[i] / cells_x_;
-    const double xi = s.x[i], yi = s.y[i], ri = s.radius[i];
-    int* out = &index_[static_cast<std::size_t>(i) * capacity_];
+    const double xi = s.disk[i].x, yi = s.disk[i].y, ri = s.disk[i].radius;
+    int* out = &gathered_[static_cast<std::size_t>(i) * capacity_];
     int found = 0;
     for (int oy = -1; oy <= 1; ++oy) {
       int ny = cy + oy;
@@ -232,9 +251,10 @@ class NeighbourList {
         for (int k = cell_start_[c]; k < cell_start_[c + 1]; ++k) {
           const int j = cell_items_[k];
           if (j == i) continue;
-          const double dx = g_.image_x(xi - s.x[j]);
-          const double dy = g_.image_y(yi - s.y[j]);
-          const double reach = ri + s.radius[j] + kSkin;
+          const Disk& dj = s.disk[j];
+          const double dx = g_.image_x(xi - dj.x);
+          const double dy = g_.image_y(yi - dj.y);
+          const double reach = ri + dj.radius + kSkin;
           if (dx * dx + dy * dy < reach * reach) {
             if (found < capacity_) out[found] = j;
             ++found;
@@ -250,7 +270,9 @@ class NeighbourList {
   int cells_x_, cells_y_;
   double inv_width_x_, inv_width_y_;
   int capacity_;
-  std::vector<int> cell_start_, cell_items_, cell_index_, count_, index_, scratch_;
+  std::vector<int> cell_start_, cell_items_, cell_index_, scratch_;
+  std::vector<int> count_, gathered_;  // per grain, fixed capacity: filled in parallel
+  std::vector<int> start_, index_;     // the same rows, compacted
   std::vector<double> x_ref_, y_ref_;
 };
 
@@ -272,15 +294,14 @@ void compute_forces(const Geometry& g, const NeighbourList& list, Grains& s, Blo
     double power = 0.0, force_sq = 0.0, speed_sq = 0.0, worst = 0.0, fastest = 0.0;
     const int end = std::min(n, (blk + 1) * kBlock);
     for (int i = blk * kBlock; i < end; ++i) {
-      const double xi = s.x[i], yi = s.y[i], ri = s.radius[i];
+      const double xi = s.disk[i].x, yi = s.disk[i].y, ri = s.disk[i].radius;
       double fx = 0.0, fy = 0.0;
-      const int* nb = list.neighbours(i);
-      const int m = list.count(i);
-      for (int k = 0; k < m; ++k) {
-        const int j = nb[k];
-        const double dx = g.image_x(xi - s.x[j]);
-        const double dy = g.image_y(yi - s.y[j]);
-        const double contact = ri + s.radius[j];
+      for (const int* k = list.begin(i); k != list.end(i); ++k) {
+        const int j = *k;
+        const Disk& dj = s.disk[j];
+        const double dx = g.image_x(xi - dj.x);
+        const double dy = g.image_y(yi - dj.y);
+        const double contact = ri + dj.radius;
         const double d2 = dx * dx + dy * dy;
         if (d2 < contact * contact) {
           const double d = std::sqrt(d2);
@@ -358,7 +379,7 @@ void move(const NeighbourList& list, Grains& s, BlockSums& b, int blocks,
     double farthest = 0.0;
     const int end = std::min(n, (blk + 1) * kBlock);
     for (int i = blk * kBlock; i < end; ++i) {
-      double x = s.x[i], y = s.y[i], vx = s.vx[i], vy = s.vy[i];
+      double x = s.disk[i].x, y = s.disk[i].y, vx = s.vx[i], vy = s.vy[i];
       const double fx = s.fx[i], fy = s.fy[i];
       if (c.step_back) {
         x -= c.back * vx;
@@ -372,8 +393,8 @@ void move(const NeighbourList& list, Grains& s, BlockSums& b, int blocks,
       vy = c.keep * vy + c.steer * fy;
       x += c.dt * vx;
       y += c.dt * vy;
-      s.x[i] = x;
-      s.y[i] = y;
+      s.disk[i].x = x;
+      s.disk[i].y = y;
       s.vx[i] = vx;
       s.vy[i] = vy;
       const double ux = x - list.x_ref(i), uy = y - list.y_ref(i);
@@ -412,12 +433,13 @@ double max_of(const std::vector<double>& v) {
   throw PackingError("make_packing: " + why);
 }
 
-// Random positions: uniform in the box, centres outside the tracer's excluded disk and, with
-// walls, within [r, box_y - r]. Small grains first, then large.
-void place_at_random(const PackingRequest& q, const Geometry& g, Grains& s) {
+// Random positions for the given radii: uniform in the box, centres outside the tracer's
+// excluded disk and, with walls, within [r, box_y - r].
+void place_at_random(const PackingRequest& q, const Geometry& g, const std::vector<double>& radius,
+                     std::vector<double>& x_out, std::vector<double>& y_out) {
   Rng rng(q.seed);
-  for (int i = 0; i < s.count; ++i) {
-    const double r = s.radius[i];
+  for (std::size_t i = 0; i < radius.size(); ++i) {
+    const double r = radius[i];
     const double y_low = g.walls ? r : 0.0;
     const double y_span = g.walls ? g.box_y - 2.0 * r : g.box_y;
     const double excluded = g.tracer_radius > 0.0 ? g.tracer_radius + r : 0.0;
@@ -426,8 +448,8 @@ void place_at_random(const PackingRequest& q, const Geometry& g, Grains& s) {
       const double y = y_low + y_span * rng.uniform();
       const double dx = g.image_x(x - g.tracer_x), dy = g.image_y(y - g.tracer_y);
       if (dx * dx + dy * dy >= excluded * excluded) {
-        s.x[i] = x;
-        s.y[i] = y;
+        x_out[i] = x;
+        y_out[i] = y;
         break;
       }
     }
@@ -467,17 +489,17 @@ Packing make_packing(const PackingRequest& q) {
 
   Grains s;
   s.count = n;
-  for (auto* v : {&s.x, &s.y, &s.radius, &s.vx, &s.vy, &s.fx, &s.fy}) v->assign(n, 0.0);
-  for (int i = 0; i < n; ++i)
-    s.radius[i] = 0.5 * (i < n / 2 ? q.small_diameter : q.large_diameter);
-  place_at_random(q, g, s);
   {
-    // Cache locality for the force loop.
-    const std::vector<int> order = spatial_order(s.x, s.y, q.box_x, q.box_y, 2.0);
-    permute(s.x, order);
-    permute(s.y, order);
-    permute(s.radius, order);
+    // Small grains first, then large; then sorted in space for the force loop's caches.
+    std::vector<double> x(n), y(n), radius(n);
+    for (int i = 0; i < n; ++i)
+      radius[i] = 0.5 * (i < n / 2 ? q.small_diameter : q.large_diameter);
+    place_at_random(q, g, radius, x, y);
+    const std::vector<int> order = spatial_order(x, y, q.box_x, q.box_y, 2.0);
+    s.disk.resize(n);
+    for (int k = 0; k < n; ++k) s.disk[k] = {x[order[k]], y[order[k]], radius[order[k]], 0.0};
   }
+  for (auto* v : {&s.vx, &s.vy, &s.fx, &s.fy}) v->assign(n, 0.0);
 
   const int blocks = (n + kBlock - 1) / kBlock;
   BlockSums sums(blocks);
@@ -540,9 +562,9 @@ Packing make_packing(const PackingRequest& q) {
   p.y.resize(n);
   p.diameter.resize(n);
   for (int i = 0; i < n; ++i) {
-    p.x[i] = wrap(s.x[i], q.box_x);
-    p.y[i] = g.walls ? s.y[i] : wrap(s.y[i], q.box_y);
-    p.diameter[i] = 2.0 * s.radius[i];
+    p.x[i] = wrap(s.disk[i].x, q.box_x);
+    p.y[i] = g.walls ? s.disk[i].y : wrap(s.disk[i].y, q.box_y);
+    p.diameter[i] = 2.0 * s.disk[i].radius;
   }
   const std::vector<int> order = spatial_order(p.x, p.y, q.box_x, q.box_y, 2.0);
   permute(p.x, order);

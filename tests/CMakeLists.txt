@@ -8,7 +8,9 @@ target_link_libraries(dragsim_tests PRIVATE dragsim_app GTest::gtest_main)
 target_compile_definitions(dragsim_tests PRIVATE
   DRAGSIM_SOURCE_DIR="${CMAKE_SOURCE_DIR}" DRAGSIM_BINARY="$<TARGET_FILE:dragsim>")
 add_dependencies(dragsim_tests dragsim)
-gtest_discover_tests(dragsim_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
+# Passive OpenMP waits: the thread-count tests oversubscribe 2 cores with 8 threads.
+gtest_discover_tests(dragsim_tests DISCOVERY_TIMEOUT 60
+  PROPERTIES TIMEOUT 600 ENVIRONMENT "OMP_WAIT_POLICY=PASSIVE")
 
 # Slow suites (full 210 x 105 box): label "slow"; `tools/test.sh --slow` runs them.
 file(GLOB SLOW_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/slow/test_*.cpp)

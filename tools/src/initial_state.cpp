@@ -47,6 +47,7 @@ GrainSet read_lammps(std::istream& in, const std::string& path) {
   std::vector<std::pair<long, std::vector<double>>> rows;  // id -> diameter, x, y
   while (std::getline(in, line)) {
     ++line_no;
+    if (line_no == 1) continue;  // LAMMPS always skips the first line: a free-form title
     const std::string where = path + ":" + std::to_string(line_no);
     const std::string content = line.substr(0, line.find('#'));
     const auto w = split(content, ' ');
@@ -56,8 +57,11 @@ GrainSet read_lammps(std::istream& in, const std::string& path) {
       else if (w.size() >= 4 && w[2] == "xlo") { xlo = number(w[0], where); xhi = number(w[1], where); }
       else if (w.size() >= 4 && w[2] == "ylo") { ylo = number(w[0], where); yhi = number(w[1], where); }
       else if (w[0] == "Atoms") {
-        if (w.size() >= 2 && w[1] != "#" && w[1] != "sphere")
-          throw InputError(where + ": Atoms section is '" + w[1] + "', expected atom_style sphere");
+        // The style hint is a comment ("Atoms # sphere"), stripped from `content`: read it from `line`.
+        const auto hash = line.find('#');
+        const auto style = hash == std::string::npos ? std::vector<std::string>{} : split(line.substr(hash + 1), ' ');
+        if (!style.empty() && style[0] != "sphere")
+          throw InputError(where + ": Atoms section is '" + style[0] + "', expected atom_style sphere");
         in_atoms = true;
       }
       continue;

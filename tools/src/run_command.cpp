@@ -298,6 +298,9 @@ int run_command(const RunOptions& options) {
         flag = "F_ex exceeds what the plate can take (mu g sum m = " + std::to_string(plate_capacity) +
                ") and no wall takes x-momentum: the bed accelerates, there is no steady state";
     }
+    if (flag == "ok" && fex > 0.0 && std::fabs(-fex + W.mean + P.mean) > 0.1 * fex)
+      flag = "not steady: the x-forces on the bed do not balance (residual over 10% of F_ex); the bed is still "
+             "accelerating, so run longer or check the sinks";
     balance["flag"] = flag;
     summary["momentum_balance"] = balance;
   }
@@ -309,6 +312,18 @@ int run_command(const RunOptions& options) {
   summary["list_rebuilds"] = sim.contacts().rebuild_count();
   write_text(out / "summary.json", summary.dump(2) + "\n");
 
+  if (setup.has_tracer && std::isfinite(V.mean)) {
+    const Json& pf = summary["perfect_fluid"];
+    std::ostringstream r;
+    r << std::setprecision(4) << "tracer: V = " << V.mean << " +- " << V.stderr_ << " (lab), V_rel = " << Vr.mean
+      << " +- " << Vr.stderr_ << ", F_drag = " << F.mean << " +- " << F.stderr_ << " (F_ex = " << fex << ")\n"
+      << "perfect fluid, e = " << e_tracer << " (number-weighted grain-tracer restitution at eta_n = "
+      << model.normal_damping << "), theta0 = " << pf["theta0_deg"].get<double>()
+      << " deg: F = " << pf["F_over_phi_per_V2"].get<double>() << " phi V^2 = "
+      << pf["F_drag_at_V_rel"].get<double>() << " at V_rel; measured F_drag / (phi V_rel^2) = "
+      << F.mean / (phi.nominal * Vr.mean * Vr.mean);
+    say(r.str());
+  }
   std::ostringstream m;
   m << std::setprecision(5) << "done: " << sim.step_count() << " steps in " << loop_seconds << " s ("
     << summary["ns_per_particle_step"].get<double>() << " ns per particle-step), digest " << hex64(sim.state_digest());

@@ -237,6 +237,16 @@ void Scenario::apply_override(const std::string& assignment) {
 }
 
 void Scenario::apply_file(const std::string& path) {
+  // Files being read, outermost first: an `extends` cycle is refused instead of recursing forever.
+  static thread_local std::vector<std::filesystem::path> chain;
+  std::error_code canon_ec;
+  const std::filesystem::path canonical = std::filesystem::weakly_canonical(path, canon_ec);
+  for (const auto& p : chain)
+    if (p == canonical) throw ScenarioError(path + ": extends forms a cycle (the file extends itself)");
+  chain.push_back(canonical);
+  struct Pop {
+    ~Pop() { chain.pop_back(); }
+  } pop;
   toml::table table;
   try {
     table = toml::parse_file(path);

@@ -1,0 +1,295 @@
+// The `dragsim` command line, run as a subprocess: outputs of `dragsim run`, reproducibility
+// of the state digest (re-run, resolved scenario, thread count), and exit codes (0 ok,
+// 2 bad input or usage, 1 failure while running) with messages that name the culprit.
+#include <gtest/gtest.h>
+#include <stdlib.h>
+#include <sys/wait.h>
+
+#include <chrono>
+#include <cmath>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <sstream>
+#include <string>
+#include <vector>
+
+namespace {
+
+namespace fs = std::filesystem;
+using Json = nlohmann::json;
+
+const std::string kDemo = std::string(DRAGSIM_SOURCE_DIR) + "/scenarios/demo.toml";
+
+std::string quote(const std::string& s) {
+  std::string q = "'";
+  for (char c : s) q += c == '\'' ? std::string("'\\''") : std::string(1, c);
+  return q + "'";
+}
+
+std::string slurp(const fs::path& p) {
+  std::ifstream in(p);
+  std::stringstream b;
+  b << in.rdbuf();
+  return b.str();
+}
+
+struct Result {
+  int code = -1;
+  std::string out, err;
+  double seconds = 0;
+};
+
+// Runs the built dragsim with args (under `timeout` so a hang fails instead of blocking).
+Result dragsim(const std::vector<std::string>& args, const fs::path& scratch) {
+  static int counter = 0;
+  const fs::path out = scratch / ("stdout." + std::to_string(counter));
+  const fs::path err = scratch / ("stderr." + std::to_string(counter++));
+  std::string cmd = fs::exists("/usr/bin/timeout") ? "/usr/bin/timeout 120 " : "";
+  cmd += quote(DRAGSIM_BINARY);
+  for (const std::string& a : args) cmd += " " + quote(a);
+  cmd += " >" + quote(out.string()) + " 2>" + quote(err.string()) + " </dev/null";
+  const auto start = std::chrono::steady_clock::now();
+  const int status = std::system(cmd.c_str());
+  Result r;
+  r.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  r.code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  r.out = slurp(out);
+  r.err = slurp(err);
+  return r;
+}
+
+// The tiny scene: demo.toml shrunk to 30 x 20 with a D = 4 tracer, 200 steps (~390 grains).
+std::vector<std::string> tiny_run(const fs::path& out, std::vector<std::string> extra = {}) {
+  std::vector<std::string> a = {"run", kDemo, "--out", out.string(), "--quiet", "--set", "box.lx=30",
+                                "--set", "box.ly=20", "--set", "tracer.diameter=4", "--steps", "200"};
+  a.insert(a.end(), extra.begin(), extra.end());
+  return a;
+}
+
+Json summary_of(const fs::path& dir) { return Json::parse(slurp(dir / "summary.json")); }
+
+std::string digest_of(const fs::path& dir) { return summary_of(dir).at("state_digest").get<std::string>(); }
+
+#define EXPECT_CONTAINS(haystack, needle) \
+  EXPECT_NE(std::string(haystack).find(needle), std::string::npos) << "'" << (haystack) << "' lacks '" << (needle) << "'"
+
+// One tiny reference run shared by the suite (each run costs packing plus 200 steps).
+class CliRun : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    std::string tmpl = (fs::temp_directory_path() / "dragsim_cli_XXXXXX").string();
+    ASSERT_NE(mkdtemp(tmpl.data()), nullptr);
+    scratch_ = new fs::path(tmpl);
+    reference_ = new fs::path(*scratch_ / "reference");
+    reference_result_ = new Result(dragsim(tiny_run(*reference_), *scratch_));
+  }
+  static void TearDownTestSuite() {
+    std::error_code ec;
+    fs::remove_all(*scratch_, ec);
+    delete scratch_;
+    delete reference_;
+    delete reference_result_;
+  }
+  void SetUp() override {
+    ASSERT_EQ(reference_result_->code, 0) << reference_result_->err;
+  }
+  static fs::path* scratch_;
+  static fs::path* reference_;
+  static Result* reference_result_;
+};
+fs::path* CliRun::scratch_ = nullptr;
+fs::path* CliRun::reference_ = nullptr;
+Result* CliRun::reference_result_ = nullptr;
+
+// A run exits 0 and writes the four output files; tracer.csv has the documented header and a
+// row every output.sample_every = 10 steps (200 / 10 = 20 rows, an exact count).
+TEST_F(CliRun, WritesAllOutputs) {
+  for (const char* f : {"summary.json", "tracer.csv", "scenario.toml", "log.txt"})
+    EXPECT_TRUE(fs::is_regular_file(*reference_ / f)) << f;
+  std::ifstream csv(*reference_ / "tracer.csv");
+  std::string header;
+  std::getline(csv, header);
+  EXPECT_EQ(header, "step,time,x,y,vx,vy,fx_contact,fy_contact,omega");
+  int rows = 0;
+  std::string line, last;
+  while (std::getline(csv, line))
+    if (!line.empty()) ++rows, last = line;
+  EXPECT_EQ(rows, 20);
+  EXPECT_EQ(last.rfind("200,", 0), 0u) << last;
+  EXPECT_CONTAINS(slurp(*reference_ / "log.txt"), "done: 200 steps");
+}
+
+// summary.json carries every documented field. phi is 392 grains' area over 30 x 20 (0.7594,
+// within 0.005 of the target 0.76: N is rounded to an even count); the free-area phi is the
+// same area over lx ly - pi D^2/4 (closed form, 1e-12 relative); small-small restitution at
+// eta_n 0.75 is MODEL.md's 0.140 (3 significant figures: 1e-3).
+TEST_F(CliRun, SummaryHasDocumentedFields) {
+  const Json s = summary_of(*reference_);
+  EXPECT_EQ(s.at("steps").get<long>(), 200);
+  const long grains = s.at("grains").get<long>();
+  EXPECT_EQ(grains, 392);
+  EXPECT_EQ(s.at("particles").get<long>(), grains + 1);
+  const double phi = s.at("phi").get<double>();
+  EXPECT_NEAR(phi, 0.76, 5e-3);
+  const double box = 30.0 * 20.0, tracer = M_PI * 4.0;
+  EXPECT_NEAR(s.at("phi_free_area").get<double>(), phi * box / (box - tracer), 1e-12 * phi);
+  const std::string digest = s.at("state_digest").get<std::string>();
+  EXPECT_EQ(digest.size(), 16u);
+  EXPECT_EQ(digest.find_first_not_of("0123456789abcdef"), std::string::npos) << digest;
+  const Json& t = s.at("tracer");
+  for (const char* k : {"V_mean", "V_rel_mean", "V_stderr", "F_drag_mean"})
+    EXPECT_TRUE(t.contains(k) && (t.at(k).is_number() || t.at(k).is_null())) << k;
+  EXPECT_TRUE(t.at("V_mean").is_number());
+  EXPECT_TRUE(t.at("F_drag_mean").is_number());
+  EXPECT_TRUE(s.at("momentum_balance").is_object());
+  EXPECT_TRUE(s.at("momentum_balance").contains("residual_x"));
+  EXPECT_NEAR(s.at("effective_restitution").at("small_small").get<double>(), 0.140, 1e-3);
+  EXPECT_GT(s.at("ns_per_particle_step").get<double>(), 0.0);
+}
+
+// The written scenario.toml is complete: re-running it (no --set, no --steps) gives the same digest.
+TEST_F(CliRun, ResolvedScenarioRerunsToSameDigest) {
+  const fs::path again = *scratch_ / "from_resolved";
+  const Result r = dragsim({"run", (*reference_ / "scenario.toml").string(), "--out", again.string(), "--quiet"},
+                           *scratch_);
+  ASSERT_EQ(r.code, 0) << r.err;
+  EXPECT_EQ(summary_of(again).at("steps").get<long>(), 200);
+  EXPECT_EQ(digest_of(again), digest_of(*reference_));
+}
+
+// Determinism: the same scenario twice gives the same digest (bitwise, so exact string equality).
+TEST_F(CliRun, SameScenarioTwiceSameDigest) {
+  const fs::path again = *scratch_ / "again";
+  const Result r = dragsim(tiny_run(again), *scratch_);
+  ASSERT_EQ(r.code, 0) << r.err;
+  EXPECT_EQ(digest_of(again), digest_of(*reference_));
+}
+
+// Results never depend on the thread count: 2 and 3 threads give the 1-thread digest exactly.
+TEST_F(CliRun, ThreadCountDoesNotChangeDigest) {
+  for (const char* n : {"2", "3"}) {
+    const fs::path dir = *scratch_ / (std::string("threads") + n);
+    const Result r = dragsim(tiny_run(dir, {"--threads", n}), *scratch_);
+    ASSERT_EQ(r.code, 0) << r.err;
+    EXPECT_EQ(summary_of(dir).at("threads").get<int>(), std::stoi(n));
+    EXPECT_EQ(digest_of(dir), digest_of(*reference_)) << n << " threads";
+  }
+}
+
+// A different seed is a different packing: the digest does detect a changed state.
+TEST_F(CliRun, DifferentSeedDifferentDigest) {
+  const fs::path dir = *scratch_ / "seed2";
+  const Result r = dragsim(tiny_run(dir, {"--set", "run.seed=2"}), *scratch_);
+  ASSERT_EQ(r.code, 0) << r.err;
+  EXPECT_NE(digest_of(dir), digest_of(*reference_));
+}
+
+// An existing output directory is refused (exit 2, naming it) unless --force is given.
+TEST_F(CliRun, ExistingOutputDirNeedsForce) {
+  const fs::path dir = *scratch_ / "existing";
+  fs::create_directories(dir);
+  const Result refused = dragsim(tiny_run(dir), *scratch_);
+  EXPECT_EQ(refused.code, 2);
+  EXPECT_CONTAINS(refused.err, dir.string());
+  EXPECT_CONTAINS(refused.err, "--force");
+  EXPECT_FALSE(fs::exists(dir / "summary.json"));
+  const Result forced = dragsim(tiny_run(dir, {"--force"}), *scratch_);
+  EXPECT_EQ(forced.code, 0) << forced.err;
+  EXPECT_EQ(digest_of(dir), digest_of(*reference_));
+}
+
+// Bad input fails fast with exit 2; this fixture gives each test its own scratch directory.
+class CliErrors : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    std::string tmpl = (fs::temp_directory_path() / "dragsim_cli_err_XXXXXX").string();
+    ASSERT_NE(mkdtemp(tmpl.data()), nullptr);
+    scratch = tmpl;
+  }
+  void TearDown() override {
+    std::error_code ec;
+    fs::remove_all(scratch, ec);
+  }
+  fs::path scratch;
+};
+
+// An unknown --set key exits 2, names the key on stderr, and creates no output directory.
+TEST_F(CliErrors, UnknownSetKey) {
+  const fs::path dir = scratch / "out";
+  const Result r = dragsim(tiny_run(dir, {"--set", "grains.phii=0.7"}), scratch);
+  EXPECT_EQ(r.code, 2);
+  EXPECT_CONTAINS(r.err, "grains.phii");
+  EXPECT_FALSE(fs::exists(dir));
+}
+
+// An impossible --set value exits 2 naming the key.
+TEST_F(CliErrors, ImpossibleSetValue) {
+  const Result r = dragsim(tiny_run(scratch / "out", {"--set", "run.dt=-1"}), scratch);
+  EXPECT_EQ(r.code, 2);
+  EXPECT_CONTAINS(r.err, "run.dt");
+}
+
+// A missing scenario file exits 2 naming it.
+TEST_F(CliErrors, MissingScenarioFile) {
+  const Result r = dragsim({"run", "/nonexistent/x.toml", "--out", (scratch / "out").string()}, scratch);
+  EXPECT_EQ(r.code, 2);
+  EXPECT_CONTAINS(r.err, "/nonexistent/x.toml");
+}
+
+// Usage errors exit 2: an unknown option, a missing --out, no subcommand.
+TEST_F(CliErrors, UsageErrors) {
+  EXPECT_EQ(dragsim(tiny_run(scratch / "a", {"--bogus"}), scratch).code, 2);
+  EXPECT_EQ(dragsim({"run", kDemo}, scratch).code, 2);
+  EXPECT_EQ(dragsim({}, scratch).code, 2);
+  EXPECT_EQ(dragsim({"frobnicate"}, scratch).code, 2);
+}
+
+// `dragsim run --help` exits 0 and documents --initial.
+TEST_F(CliErrors, RunHelpMentionsInitial) {
+  const Result r = dragsim({"run", "--help"}, scratch);
+  EXPECT_EQ(r.code, 0);
+  EXPECT_CONTAINS(r.out + r.err, "--initial");
+}
+
+// An unreachable phi ends the packing with exit 2 and a message about jamming, fast: the
+// FIRE budget is 20000 iterations, so 15 s is far above the expected ~1 s (slack for CI load).
+TEST_F(CliErrors, UnreachablePhiReportsJamming) {
+  const Result r = dragsim(
+      tiny_run(scratch / "out", {"--set", "grains.phi=0.89", "--set", "packing.max_iterations=20000"}), scratch);
+  EXPECT_EQ(r.code, 2) << r.err;
+  EXPECT_CONTAINS(r.err, "jamming");
+  EXPECT_LT(r.seconds, 15.0);
+}
+
+// An output directory that cannot be created exits 2 naming it: under /proc, and under a regular file.
+TEST_F(CliErrors, UnwritableOutputDir) {
+  const std::string proc_dir = "/proc/dragsim_no_such_dir/out";
+  const Result a = dragsim(tiny_run(proc_dir), scratch);
+  EXPECT_EQ(a.code, 2) << a.err;
+  EXPECT_CONTAINS(a.err, proc_dir);
+  std::ofstream(scratch / "plainfile") << "x\n";
+  const std::string under_file = (scratch / "plainfile" / "out").string();
+  const Result b = dragsim(tiny_run(under_file), scratch);
+  EXPECT_EQ(b.code, 2) << b.err;
+  EXPECT_CONTAINS(b.err, under_file);
+}
+
+// A time step far beyond the contact time blows the state up: a run-time failure, exit 1.
+TEST_F(CliErrors, BlowUpExitsOne) {
+  const Result r = dragsim(tiny_run(scratch / "out", {"--set", "run.dt=5"}), scratch);
+  EXPECT_EQ(r.code, 1) << r.err;
+  EXPECT_CONTAINS(r.err, "blew up");
+}
+
+// `dragsim resolve` prints a complete scenario that applies the --set overrides.
+TEST_F(CliErrors, ResolvePrintsOverrides) {
+  const Result r = dragsim({"resolve", kDemo, "--set", "contact.restitution=0.92"}, scratch);
+  ASSERT_EQ(r.code, 0) << r.err;
+  EXPECT_CONTAINS(r.out, "restitution = 0.92");
+  EXPECT_CONTAINS(r.out, "lx = 70.0");
+  EXPECT_EQ(dragsim({"resolve", kDemo, "--set", "box.nope=1"}, scratch).code, 2);
+}
+
+}  // namespace

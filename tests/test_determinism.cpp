@@ -1,0 +1,90 @@
+// Determinism promises (ARCHITECTURE.md): the same scene gives the same state digest on
+// every repeat, for any thread count (P3), for any Verlet skin (list rebuild timing is
+// invisible), and equal to a pinned golden value (P4). A deliberate physics change must
+// update the golden values here, visibly, in review.
+#include <gtest/gtest.h>
+
+#include <cstdio>
+#include <map>
+#include <string>
+
+#include "engine/simulation.hpp"
+#include "tools/src/scenario.hpp"
+#include "tools/src/scene_setup.hpp"
+
+using namespace dragsim;
+
+namespace {
+
+struct CiScene {
+  const char* name;
+  std::vector<std::string> overrides;
+  std::uint64_t golden;
+};
+
+// Small scenes of the kind CI can afford: ~800 grains, a D = 6 tracer, 3000 steps.
+const std::vector<std::string> kCommon = {"box.lx=40", "box.ly=30", "tracer.diameter=6", "tracer.force=0.5"};
+
+std::uint64_t run_scene(const std::vector<std::string>& overrides, int threads, long steps = 3000) {
+  Scenario s;
+  for (const auto& o : kCommon) s.apply_override(o);
+  for (const auto& o : overrides) s.apply_override(o);
+  // The packing depends on the geometry only; build it once per scene and reuse it.
+  static std::map<std::string, SceneSetup> packings;
+  const std::string key = s.text("box.y_boundary");
+  if (!packings.count(key)) packings.emplace(key, build_scene(s, ""));
+  const SceneSetup& setup = packings.at(key);
+  Simulation sim(s.model(), setup.bodies, setup.has_tracer, threads);
+  sim.run(steps);
+  return sim.state_digest();
+}
+
+std::string hex(std::uint64_t v) {
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "0x%016llxULL", static_cast<unsigned long long>(v));
+  return buf;
+}
+
+const std::vector<CiScene>& ci_scenes() {
+  static const std::vector<CiScene> scenes = {
+      {"frictional walls", {}, 0x3784c2b2c1485954ULL},
+      {"frictionless walls", {"grains.mu_s=0"}, 0xa5fb45ce934e74dfULL},
+      {"plate friction 1e-3", {"grains.mu_s=0", "plate.mu=1e-3"}, 0x84a6f6448501c934ULL},
+      {"periodic y no rolling resistance", {"box.y_boundary=periodic", "contact.rolling_resistance=0"}, 0x56cfae9e51cf6070ULL},
+  };
+  return scenes;
+}
+
+}  // namespace
+
+TEST(Determinism, SameDigestForOneTwoThreeAndEightThreadsRepeated) {
+  for (const CiScene& scene : ci_scenes()) {
+    const std::uint64_t reference = run_scene(scene.overrides, 1);
+    for (int repeat = 0; repeat < 2; ++repeat)
+      for (int threads : {1, 2, 3, 8})
+        EXPECT_EQ(run_scene(scene.overrides, threads), reference)
+            << scene.name << ": threads " << threads << ", repeat " << repeat;
+  }
+}
+
+TEST(Determinism, VerletSkinNeverChangesTheTrajectory) {
+  // The skin only changes which non-touching pairs the list holds and when it is rebuilt;
+  // sums run over touching pairs by partner id, so the bits must not move.
+  for (const CiScene& scene : ci_scenes()) {
+    const std::uint64_t reference = run_scene(scene.overrides, 1);
+    for (const char* skin : {"run.skin=0.1", "run.skin=0.7"}) {
+      auto o = scene.overrides;
+      o.push_back(skin);
+      EXPECT_EQ(run_scene(o, 2), reference) << scene.name << " with " << skin;
+    }
+  }
+}
+
+TEST(Determinism, PinnedGoldenDigestsForTheCiScenes) {
+  for (const CiScene& scene : ci_scenes()) {
+    const std::uint64_t digest = run_scene(scene.overrides, 1);
+    EXPECT_EQ(digest, scene.golden) << scene.name << ": digest is " << hex(digest)
+                                    << "; if the physics changed on purpose, pin the new value in "
+                                       "tests/test_determinism.cpp";
+  }
+}

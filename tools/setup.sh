@@ -1,0 +1,24 @@
+#!/bin/bash
+# Installs dragsim's build and plot dependencies from Debian's archive, idempotently:
+# apt-get update runs only when a package is missing. Then configures and builds.
+# Usage: tools/setup.sh [build-dir]   (default: build)
+set -euo pipefail
+here=$(cd "$(dirname "$0")/.." && pwd)
+build=${1:-$here/build}
+packages=(build-essential cmake pkg-config libeigen3-dev libhdf5-dev hdf5-tools capnproto libcapnp-dev
+          libzstd-dev libgtest-dev libcli11-dev libtomlplusplus-dev nlohmann-json3-dev
+          python3-numpy python3-matplotlib python3-h5py)
+missing=()
+for p in "${packages[@]}"; do
+  dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+done
+if [ ${#missing[@]} -gt 0 ]; then
+  echo "setup: installing ${missing[*]}"
+  sudo=""
+  [ "$(id -u)" -ne 0 ] && sudo="sudo"
+  $sudo apt-get update -qq
+  DEBIAN_FRONTEND=noninteractive $sudo apt-get install -y -qq "${missing[@]}" >/dev/null
+fi
+jobs=$(nproc 2>/dev/null || echo 2)
+cmake -S "$here" -B "$build" -DCMAKE_BUILD_TYPE=Release >/dev/null
+cmake --build "$build" -j"$jobs"
