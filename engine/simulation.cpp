@@ -13,6 +13,13 @@
 namespace dragsim {
 
 Simulation::Simulation(const Model& model, Bodies bodies, bool has_tracer, int threads)
+    : Simulation(model, std::move(bodies), has_tracer, threads, RestoreTag{}) {
+  contacts_.rebuild(bodies_, model_, has_tracer_);
+  evaluate_forces();
+}
+
+// Everything but the first force evaluation: factors, drives and the constant forces.
+Simulation::Simulation(const Model& model, Bodies bodies, bool has_tracer, int threads, RestoreTag)
     : model_(model), bodies_(std::move(bodies)), has_tracer_(has_tracer) {
   set_threads(threads);
   const std::size_t n = bodies_.size();
@@ -26,6 +33,7 @@ Simulation::Simulation(const Model& model, Bodies bodies, bool has_tracer, int t
   spin_gain_.resize(n);
   const double h = 0.5 * model_.dt;
   for (std::size_t b = 0; b < n; ++b) {
+    bodies_.inv_mass[b] = 1.0 / bodies_.mass[b];
     double zeta = model_.rolling_resistance;
     const bool tracer = has_tracer_ && b == 0;
     if (tracer && model_.tracer_rotation == TracerRotation::free) zeta = 0.0;
@@ -53,8 +61,71 @@ Simulation::Simulation(const Model& model, Bodies bodies, bool has_tracer, int t
   }
   if (has_tracer_ && model_.tracer_drive == TracerDrive::force && model_.tracer_force != 0.0)
     external_.push_back({0, -model_.tracer_force, 0.0});
-  contacts_.rebuild(bodies_, model_, has_tracer_);
-  evaluate_forces();
+}
+
+Simulation Simulation::restore(const Model& model, EngineState state, bool has_tracer, int threads) {
+  const std::size_t n = state.bodies.size();
+  if (state.wall_spring_bottom.size() != n || state.wall_spring_top.size() != n)
+    throw std::invalid_argument("saved state: wall springs do not match the body count");
+  Simulation sim(model, std::move(state.bodies), has_tracer, threads, RestoreTag{});
+  sim.step_ = state.step;
+  sim.wall_spring_bottom_ = std::move(state.wall_spring_bottom);
+  sim.wall_spring_top_ = std::move(state.wall_spring_top);
+  sim.tracer_contact_x_ = state.tracer_contact_x;
+  sim.tracer_contact_y_ = state.tracer_contact_y;
+  // Constant forces: the saved fx includes the saved run's; change it only where a
+  // branch changed them, so a plain resume keeps every bit.
+  auto same = [](const std::vector<ExternalForce>& a, const std::vector<ExternalForce>& b) {
+    if (a.size() != b.size()) return false;
+    for (std::size_t k = 0; k < a.size(); ++k)
+      if (a[k].body != b[k].body || a[k].fx != b[k].fx || a[k].fy != b[k].fy) return false;
+    return true;
+  };
+  if (!same(state.external, sim.external_)) {
+    for (const ExternalForce& e : state.external) {
+      sim.bodies_.fx[e.body] -= e.fx;
+      sim.bodies_.fy[e.body] -= e.fy;
+    }
+    for (const ExternalForce& e : sim.external_) {
+      sim.bodies_.fx[e.body] += e.fx;
+      sim.bodies_.fy[e.body] += e.fy;
+    }
+  }
+  sim.contacts_.rebuild(sim.bodies_, sim.model_, has_tracer);
+  // Put the springs back on their pairs (both lists are in canonical order).
+  std::size_t q = 0;
+  for (const TangentialSpring& s : state.springs) {
+    const auto key = (std::uint64_t{s.first} << 32) | s.second;
+    while (q < sim.contacts_.size() &&
+           ((std::uint64_t{sim.contacts_.first[q]} << 32) | sim.contacts_.second[q]) < key)
+      ++q;
+    if (q == sim.contacts_.size() || sim.contacts_.first[q] != s.first || sim.contacts_.second[q] != s.second)
+      throw std::invalid_argument("saved state: a tangential spring between bodies " + std::to_string(s.first) +
+                                  " and " + std::to_string(s.second) + " belongs to no candidate pair");
+    sim.contacts_.tangential_spring[q] = s.xi;
+  }
+  // The force buffers of the last evaluation are rebuilt by the next step; the touching
+  // count and balances read them, so size them now.
+  sim.pair_fx_.assign(sim.contacts_.size(), 0.0);
+  sim.pair_fy_.assign(sim.contacts_.size(), 0.0);
+  return sim;
+}
+
+EngineState Simulation::snapshot() const {
+  EngineState s;
+  s.step = step_;
+  s.bodies = bodies_;
+  s.wall_spring_bottom = wall_spring_bottom_;
+  s.wall_spring_top = wall_spring_top_;
+  s.external = external_;
+  s.tracer_contact_x = tracer_contact_x_;
+  s.tracer_contact_y = tracer_contact_y_;
+  for (std::size_t k = 0; k < contacts_.size(); ++k) {
+    std::uint64_t bits;
+    std::memcpy(&bits, &contacts_.tangential_spring[k], sizeof bits);
+    if (bits != 0) s.springs.push_back({contacts_.first[k], contacts_.second[k], contacts_.tangential_spring[k]});
+  }
+  return s;
 }
 
 void Simulation::add_external_force(std::uint32_t body, double fx, double fy) {

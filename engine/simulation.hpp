@@ -17,11 +17,36 @@ struct ForceBalance {
   double plate_x = 0.0;   // plate friction on all bodies, along x (last half-kick)
 };
 
+// Everything a step reads, for checkpoints and exact restarts. Springs are listed by
+// (first, second) id pair, non-zero ones only, in canonical order.
+struct TangentialSpring {
+  std::uint32_t first, second;
+  double xi;
+};
+struct ExternalForce {
+  std::uint32_t body;
+  double fx, fy;
+};
+struct EngineState {
+  long step = 0;
+  Bodies bodies;
+  std::vector<double> wall_spring_bottom, wall_spring_top;
+  std::vector<TangentialSpring> springs;
+  std::vector<ExternalForce> external;  // the constant forces included in bodies.fx/fy
+  double tracer_contact_x = 0.0, tracer_contact_y = 0.0;
+};
+
 class Simulation {
  public:
   // bodies: body 0 is the tracer when has_tracer. Forces are evaluated at once, so the
   // first half-kick of the first step uses F(x0, v0).
   Simulation(const Model& model, Bodies bodies, bool has_tracer, int threads = 1);
+
+  // Continues exactly from a saved state: no force evaluation, so the next step is
+  // bitwise the step the saved run would have taken. If the model's tracer force differs
+  // from the saved one (a branch), the stored force is adjusted by the difference.
+  static Simulation restore(const Model& model, EngineState state, bool has_tracer, int threads = 1);
+  EngineState snapshot() const;
 
   void step();
   void run(long steps) {
@@ -52,6 +77,8 @@ class Simulation {
   std::uint64_t state_digest() const;
 
  private:
+  struct RestoreTag {};
+  Simulation(const Model& model, Bodies bodies, bool has_tracer, int threads, RestoreTag);
   template <bool Friction> void evaluate_pair_forces();
   void evaluate_forces();
   template <bool PlateFriction> void half_kick(bool record_plate);
@@ -70,7 +97,6 @@ class Simulation {
   std::vector<double> wall_fx_, plate_fx_;
   // Rolling resistance over a half-kick h: omega <- omega * decay + torque * gain.
   std::vector<double> spin_decay_, spin_gain_;
-  struct ExternalForce { std::uint32_t body; double fx, fy; };
   std::vector<ExternalForce> external_;
   double tracer_contact_x_ = 0.0, tracer_contact_y_ = 0.0;
 };

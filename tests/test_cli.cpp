@@ -285,10 +285,11 @@ TEST_F(CliErrors, BlowUpExitsOne) {
 
 // `dragsim resolve` prints a complete scenario that applies the --set overrides.
 TEST_F(CliErrors, ResolvePrintsOverrides) {
-  const Result r = dragsim({"resolve", kDemo, "--set", "contact.restitution=0.92"}, scratch);
+  const Result r = dragsim({"resolve", kDemo, "--set", "contact.restitution=0.92", "--set", "box.lx=31"}, scratch);
   ASSERT_EQ(r.code, 0) << r.err;
-  EXPECT_CONTAINS(r.out, "restitution = 0.92");
-  EXPECT_CONTAINS(r.out, "lx = 70.0");
+  EXPECT_CONTAINS(r.out, "\nrestitution = 0.92");
+  EXPECT_CONTAINS(r.out, "\nlx = 31.0");
+  EXPECT_CONTAINS(r.out, "# eta_n = ");  // derived, written as a comment only
   EXPECT_EQ(dragsim({"resolve", kDemo, "--set", "box.nope=1"}, scratch).code, 2);
 }
 

@@ -88,3 +88,54 @@ TEST(Determinism, PinnedGoldenDigestsForTheCiScenes) {
                                        "tests/test_determinism.cpp";
   }
 }
+
+namespace {
+// Runs the frictional CI scene to `split`, snapshots, restores into a fresh engine, and
+// runs on to `total`; returns the final digest.
+std::uint64_t split_run(const Scenario& s, const SceneSetup& setup, long split, long total, int threads) {
+  Simulation first(s.model(), setup.bodies, setup.has_tracer, threads);
+  first.run(split);
+  Simulation second = Simulation::restore(s.model(), first.snapshot(), setup.has_tracer, threads);
+  EXPECT_EQ(second.state_digest(), first.state_digest()) << "restore must reproduce the digest at once";
+  second.run(total - split);
+  return second.state_digest();
+}
+}  // namespace
+
+// P1: a run split at step k (snapshot, restore into a new engine, continue) is bitwise the
+// unbroken run, at a list-rebuild step, between rebuilds, at a contact-creation step and at
+// a contact-break step.
+TEST(Determinism, SnapshotRestoreSplitRunIsBitwiseTheUnbrokenRun) {
+  for (const char* friction : {"grains.mu_s=0.2", "grains.mu_s=0"}) {
+    Scenario s;
+    for (const auto& o : kCommon) s.apply_override(o);
+    s.apply_override(friction);
+    s.apply_override("plate.mu=1e-3");
+    s.apply_override("run.skin=0.1");  // frequent rebuilds, so one falls inside the run
+    const SceneSetup setup = build_scene(s, "");
+    const long total = 1500;
+    Simulation reference(s.model(), setup.bodies, setup.has_tracer, 1);
+    long rebuild_step = -1, quiet_step = -1, creation_step = -1, break_step = -1;
+    long rebuilds = reference.contacts().rebuild_count(), touching = reference.touching_pairs();
+    for (long k = 1; k <= total; ++k) {
+      reference.step();
+      const long r = reference.contacts().rebuild_count(), t = reference.touching_pairs();
+      if (k > 200) {
+        if (rebuild_step < 0 && r > rebuilds) rebuild_step = k;
+        if (quiet_step < 0 && r == rebuilds && rebuild_step > 0) quiet_step = k;
+        if (creation_step < 0 && t > touching) creation_step = k;
+        if (break_step < 0 && t < touching) break_step = k;
+      }
+      rebuilds = r;
+      touching = t;
+    }
+    ASSERT_GT(rebuild_step, 0);
+    ASSERT_GT(quiet_step, 0);
+    ASSERT_GT(creation_step, 0);
+    ASSERT_GT(break_step, 0);
+    for (long split : {rebuild_step, quiet_step, creation_step, break_step})
+      for (int threads : {1, 2})
+        EXPECT_EQ(split_run(s, setup, split, total, threads), reference.state_digest())
+            << friction << ": split at step " << split << " with " << threads << " threads";
+  }
+}

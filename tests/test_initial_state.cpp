@@ -288,12 +288,17 @@ TEST_F(InitialState, CliLammpsBoxMustMatch) {
   EXPECT_CONTAINS(b.err, "box");
 }
 
-// A malformed --initial file exits 2 (bad input), naming the file.
+// A malformed --initial file exits 2 (bad input), naming the file; so does a grain outside the walls.
 TEST_F(InitialState, CliMalformedInitialExitsTwo) {
   const std::string bad = write("bad.csv", "x,y,diameter\n1,2\n");
   const Result r = dragsim(tiny_initial_run(dir / "out", bad), dir);
   EXPECT_EQ(r.code, 2);
   EXPECT_CONTAINS(r.err, bad);
+  // A grain beyond the walls (y = 25 in a box 20 high) is bad input too.
+  const std::string outside = write("outside.csv", "x,y,diameter\n3,5,1\n3,25,1\n");
+  const Result o = dragsim(tiny_initial_run(dir / "out2", outside), dir);
+  EXPECT_EQ(o.code, 2);
+  EXPECT_CONTAINS(o.err, "outside the walls");
 }
 
 }  // namespace

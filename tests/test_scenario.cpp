@@ -8,6 +8,9 @@
 
 #include <cmath>
 #include <filesystem>
+#include <optional>
+#include <set>
+#include <toml++/toml.h>
 #include <fstream>
 #include <string>
 #include <utility>
@@ -114,15 +117,41 @@ TEST(ScenarioValidation, OddGrainCountRefused) {
   EXPECT_CONTAINS(scenario_error([&] { (void)s.packing_request(); }), "grains.count");
 }
 
-// demo.toml extends base.toml: its own keys win, the rest are the defaults.
+// demo.toml extends base.toml: the keys it sets win, every other key is base's. The keys and
+// values are read from demo.toml itself (with toml++), so the test follows edits to the demo.
 TEST(ScenarioLayers, DemoExtendsBase) {
-  const Scenario s = Scenario::from_file(kDemo);
-  EXPECT_EQ(s.real("box.lx"), 70.0);
-  EXPECT_EQ(s.real("box.ly"), 40.0);
-  EXPECT_EQ(s.real("tracer.force"), 0.5);
-  EXPECT_EQ(s.integer("run.steps"), 30000);
-  EXPECT_EQ(s.real("grains.phi"), 0.76);
-  EXPECT_EQ(s.real("contact.eta_n"), 0.75);
+  const toml::table demo = toml::parse_file(kDemo);
+  ASSERT_EQ(demo["extends"].value<std::string>(), std::optional<std::string>("base.toml"));
+  const Scenario s = Scenario::from_file(kDemo), base = Scenario::from_file(kBase);
+  std::set<std::string> own;
+  for (const auto& [section, node] : demo) {
+    if (!node.is_table()) continue;
+    for (const auto& [key, value] : *node.as_table()) {
+      const std::string full = std::string(section.str()) + "." + std::string(key.str());
+      own.insert(full);
+      // base.toml's types: a TOML integer in the demo is a real for real keys.
+      ScenarioValue expected;
+      if (auto d = value.value_exact<double>()) {
+        expected = *d;
+      } else if (auto i = value.value_exact<std::int64_t>()) {
+        expected = std::holds_alternative<double>(value_of(base, full)) ? ScenarioValue(static_cast<double>(*i))
+                                                                        : ScenarioValue(*i);
+      } else if (auto b = value.value_exact<bool>()) {
+        expected = *b;
+      } else {
+        expected = *value.value_exact<std::string>();
+      }
+      EXPECT_EQ(value_of(s, full), expected) << full;
+    }
+  }
+  EXPECT_FALSE(own.empty());
+  for (const std::string& key : Scenario::keys()) {
+    if (own.count(key)) continue;
+    ASSERT_EQ(s.has(key), base.has(key)) << key;
+    if (s.has(key)) {
+      EXPECT_EQ(value_of(s, key), value_of(base, key)) << key;
+    }
+  }
 }
 
 // A misspelt key in a file is refused and named (not silently ignored).
