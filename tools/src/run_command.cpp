@@ -121,6 +121,7 @@ int run_command(const RunOptions& options) {
   if (fs::exists(out) && !options.force)
     throw InputError("output directory " + out.string() + " exists; choose another or pass --force to overwrite");
   std::error_code ec;
+  const bool created = !fs::exists(out);
   fs::create_directories(out, ec);
   if (ec || !fs::is_directory(out)) throw InputError("cannot create output directory " + out.string() + ": " + ec.message());
   write_text(out / "scenario.toml", scenario.to_toml());
@@ -131,7 +132,18 @@ int run_command(const RunOptions& options) {
     if (!options.quiet) std::fprintf(stderr, "%s\n", line.c_str());
   };
 
-  SceneSetup setup = build_scene(scenario, options.initial_file);
+  SceneSetup setup;
+  try {
+    setup = build_scene(scenario, options.initial_file);
+  } catch (...) {
+    // Bad input found while building the scene (an unreachable phi, a malformed file):
+    // leave no half-made run directory behind, so the same command can be re-run.
+    if (created) {
+      log.close();
+      fs::remove_all(out, ec);
+    }
+    throw;
+  }
   const AreaFraction phi = area_fraction(setup.bodies, setup.has_tracer, model.box_x, model.box_y);
   {
     std::ostringstream m;
