@@ -139,16 +139,19 @@ TEST(Packing, WalledBoxWithTracerIsOverlapFree) {
 
 TEST(Packing, DenseSmallBoxNearJammingIsOverlapFree) {
   // 60 x 60 with walls and a D = 10 tracer at free-area phi 0.83 (nominal 0.812), as dense as
-  // MODEL.md allows a small box: about 1e4 to 1e5 FIRE iterations, a few seconds on one core.
-  const PackingRequest q = request(60.0, 60.0, true, 10.0, 0.8119);
-  ASSERT_NEAR(free_area_phi(q), 0.83, 1e-3);
-  const auto start = std::chrono::steady_clock::now();
-  const Packing p = make_packing(q);
-  const double seconds =
-      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-  std::printf("60x60 walls D=10 free phi %.4f: N=%d, %ld iterations, %.2f s\n",
-              free_area_phi(q), q.grain_count, p.iterations, seconds);
-  expect_valid_packing(q, p);
+  // MODEL.md allows a small box (0.838 here already jams). Measured: 2e3 to 4e3 FIRE
+  // iterations, well under a second per seed on one core; three seeds guard against luck.
+  for (std::uint64_t seed = 1; seed <= 3; ++seed) {
+    const PackingRequest q = request(60.0, 60.0, true, 10.0, 0.8119, seed);
+    ASSERT_NEAR(free_area_phi(q), 0.83, 1e-3);
+    const auto start = std::chrono::steady_clock::now();
+    const Packing p = make_packing(q);
+    const double seconds =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    std::printf("60x60 walls D=10 free phi %.4f seed %d: N=%d, %ld iterations, %.2f s\n",
+                free_area_phi(q), static_cast<int>(seed), q.grain_count, p.iterations, seconds);
+    expect_valid_packing(q, p);
+  }
 }
 
 TEST(Packing, PeriodicInYWithTracerIsOverlapFree) {

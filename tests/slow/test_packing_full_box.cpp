@@ -1,7 +1,8 @@
 // The paper's full box: 210 x 105, walls, D = 10 tracer at the centre, phi = 0.835
-// (N = 15,840, free-area phi 0.8380). Slow: FIRE needs ~1e5 iterations here.
+// (N = 15,840, free-area phi 0.8380). Slow: FIRE needs ~5e4 iterations here.
 //
-// Measured (seed 1, one core of the development machine, -O2): RESULT_PENDING
+// Measured (seed 1, -O2, one OpenMP thread on a shared 2-core AMD EPYC VM): 50,332 FIRE
+// iterations, 46 s wall (32 s CPU); largest overlap 1.0e-6 d at the stop. LAMMPS: ~8 CPU-min.
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -23,8 +24,12 @@ double independent_largest_overlap(const PackingRequest& q, const Packing& p) {
   const int n = static_cast<int>(p.x.size());
   const int cells_x = static_cast<int>(q.box_x / 1.4), cells_y = static_cast<int>(q.box_y / 1.4);
   std::vector<std::vector<int>> cells(cells_x * cells_y);
-  auto cell_x = [&](double x) { return std::min(cells_x - 1, static_cast<int>(x / q.box_x * cells_x)); };
-  auto cell_y = [&](double y) { return std::min(cells_y - 1, static_cast<int>(y / q.box_y * cells_y)); };
+  auto cell_x = [&](double x) {
+    return std::min(cells_x - 1, static_cast<int>(x / q.box_x * cells_x));
+  };
+  auto cell_y = [&](double y) {
+    return std::min(cells_y - 1, static_cast<int>(y / q.box_y * cells_y));
+  };
   for (int i = 0; i < n; ++i) cells[cell_y(p.y[i]) * cells_x + cell_x(p.x[i])].push_back(i);
   double worst = 0.0;
   for (int i = 0; i < n; ++i) {
@@ -50,7 +55,8 @@ double independent_largest_overlap(const PackingRequest& q, const Packing& p) {
 TEST(PackingFullBox, PaperBoxAtPhi0835IsOverlapFree) {
   PackingRequest q;  // defaults: 210 x 105, walls, D = 10
   const double mean_grain_area = 0.25 * kPi * (1.0 + 1.96) / 2.0;
-  q.grain_count = 2 * static_cast<int>(std::lround(0.835 * q.box_x * q.box_y / (2.0 * mean_grain_area)));
+  q.grain_count =
+      2 * static_cast<int>(std::lround(0.835 * q.box_x * q.box_y / (2.0 * mean_grain_area)));
   ASSERT_EQ(q.grain_count, 15840);
   q.seed = 1;
   const auto start = std::chrono::steady_clock::now();
