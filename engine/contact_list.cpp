@@ -105,8 +105,9 @@ void ContactList::rebuild(const Bodies& bodies, const Model& model, bool has_tra
     }
   }
 
-  // Carry tangential springs over by merging the two sorted pair lists.
+  // Carry springs and touching flags over by merging the two sorted pair lists.
   new_spring_.assign(new_first_.size(), 0.0);
+  new_touching_.assign(new_first_.size(), 0);
   for (std::size_t p = 0, q = 0; p < first.size() && q < new_first_.size();) {
     const auto old_key = (std::uint64_t{first[p]} << 32) | second[p];
     const auto new_key = (std::uint64_t{new_first_[q]} << 32) | new_second_[q];
@@ -115,12 +116,14 @@ void ContactList::rebuild(const Bodies& bodies, const Model& model, bool has_tra
     } else if (new_key < old_key) {
       ++q;
     } else {
+      new_touching_[q] = touching[p];
       new_spring_[q++] = tangential_spring[p++];
     }
   }
   first.swap(new_first_);
   second.swap(new_second_);
   tangential_spring.swap(new_spring_);
+  touching.swap(new_touching_);
 
   // Incidence lists. Pairs are visited in (first, second) order, so body b receives its
   // partners below b first (as second) and then those above b (as first): ascending.

@@ -17,6 +17,8 @@ class ContactList {
   // Pairs, sorted by (first, second) with first < second.
   std::vector<std::uint32_t> first, second;
   std::vector<double> tangential_spring;  // xi along t = e_z x n; 0 while not touching
+  // Bit 0: touching at the last force evaluation; bit 1: that changed in it (for events).
+  std::vector<std::uint8_t> touching;
 
   // Incidence: for body b, entries offsets[b] .. offsets[b+1] of `incident` hold
   // (pair index << 1) | (b is the pair's second body), by ascending partner id.
@@ -38,6 +40,7 @@ class ContactList {
   std::vector<std::uint32_t> cell_start_, cell_bodies_, row_;
   std::vector<std::uint32_t> new_first_, new_second_;
   std::vector<double> new_spring_;
+  std::vector<std::uint8_t> new_touching_;
   long rebuilds_ = 0;
 };
 

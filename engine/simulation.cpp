@@ -29,6 +29,7 @@ Simulation::Simulation(const Model& model, Bodies bodies, bool has_tracer, int t
   wall_spring_top_.assign(n, 0.0);
   wall_fx_.assign(n, 0.0);
   plate_fx_.assign(n, 0.0);
+  wall_touching_.assign(n, 0);
   spin_decay_.resize(n);
   spin_gain_.resize(n);
   const double h = 0.5 * model_.dt;
@@ -104,10 +105,7 @@ Simulation Simulation::restore(const Model& model, EngineState state, bool has_t
                                   " and " + std::to_string(s.second) + " belongs to no candidate pair");
     sim.contacts_.tangential_spring[q] = s.xi;
   }
-  // The force buffers of the last evaluation are rebuilt by the next step; the touching
-  // count and balances read them, so size them now.
-  sim.pair_fx_.assign(sim.contacts_.size(), 0.0);
-  sim.pair_fy_.assign(sim.contacts_.size(), 0.0);
+  sim.restore_touching_flags();
   return sim;
 }
 
@@ -145,6 +143,7 @@ void Simulation::evaluate_pair_forces() {
   const std::uint32_t* first = contacts_.first.data();
   const std::uint32_t* second = contacts_.second.data();
   double* spring = contacts_.tangential_spring.data();
+  std::uint8_t* touch = contacts_.touching.data();
   const double kn = model_.normal_stiffness, eta_n = model_.normal_damping;
   const double kt = model_.tangential_stiffness, eta_t = model_.tangential_damping;
   const double mu = model_.grain_friction, dt = model_.dt;
@@ -160,7 +159,9 @@ void Simulation::evaluate_pair_forces() {
     const double dy = periodic_y ? minimum_image(dy_raw, ly) : dy_raw;
     const double reach = b.radius[i] + b.radius[j];
     const double r2 = dx * dx + dy * dy;
-    if (r2 >= reach * reach) {  // not touching: exactly +0, and the spring forgets
+    const std::uint8_t touching = r2 < reach * reach;
+    touch[k] = touching | static_cast<std::uint8_t>(((touch[k] & 1u) != touching) << 1);
+    if (!touching) {  // exactly +0, and the spring forgets
       pair_fx_[k] = 0.0;
       pair_fy_[k] = 0.0;
       if (Friction) {
@@ -256,7 +257,10 @@ void Simulation::evaluate_forces() {
       const double r = b.radius[i];
       double wall_fx = 0.0;
       const double bottom_overlap = r - b.y[i];
+      const std::uint8_t was = wall_touching_[i];
+      std::uint8_t now = 0;
       if (bottom_overlap > 0.0) {  // n = +e_y, t = -e_x
+        now |= 1u;
         const WallForce w = wall_contact(bottom_overlap, b.vy[i], -b.vx[i] - r * b.omega[i],
                                          wall_spring_bottom_[i], model_);
         fx -= w.ft;
@@ -268,6 +272,7 @@ void Simulation::evaluate_forces() {
       }
       const double top_overlap = b.y[i] + r - ly;
       if (top_overlap > 0.0) {  // n = -e_y, t = +e_x
+        now |= 2u;
         const WallForce w = wall_contact(top_overlap, -b.vy[i], b.vx[i] - r * b.omega[i],
                                          wall_spring_top_[i], model_);
         fx += w.ft;
@@ -278,6 +283,7 @@ void Simulation::evaluate_forces() {
         wall_spring_top_[i] = 0.0;
       }
       wall_fx_[i] = wall_fx;
+      wall_touching_[i] = static_cast<std::uint8_t>(now | (((was ^ now) & 3u) << 2));
     }
     b.fx[i] = fx;
     b.fy[i] = fy;
@@ -353,6 +359,60 @@ void Simulation::step() {
   evaluate_forces();
   if (plate) half_kick<true>(true); else half_kick<false>(true);
   ++step_;
+}
+
+// Touching flags as the last force evaluation left them: they depend on positions only,
+// with the same expressions as the force loop, so a restored engine reports contact
+// changes exactly as the unbroken one does.
+void Simulation::restore_touching_flags() {
+  const Bodies& b = bodies_;
+  const bool periodic_y = model_.y_boundary == YBoundary::periodic;
+  const std::size_t pairs = contacts_.size();
+  pair_fx_.assign(pairs, 0.0);
+  pair_fy_.assign(pairs, 0.0);
+  for (std::size_t k = 0; k < pairs; ++k) {
+    const std::uint32_t i = contacts_.first[k], j = contacts_.second[k];
+    const double dx = minimum_image(b.x[i] - b.x[j], model_.box_x);
+    const double dy_raw = b.y[i] - b.y[j];
+    const double dy = periodic_y ? minimum_image(dy_raw, model_.box_y) : dy_raw;
+    const double reach = b.radius[i] + b.radius[j];
+    contacts_.touching[k] = dx * dx + dy * dy < reach * reach;
+  }
+  if (model_.has_walls())
+    for (std::size_t i = 0; i < b.size(); ++i)
+      wall_touching_[i] = static_cast<std::uint8_t>((b.radius[i] - b.y[i] > 0.0 ? 1u : 0u) |
+                                                    (b.y[i] + b.radius[i] - model_.box_y > 0.0 ? 2u : 0u));
+}
+
+void Simulation::contact_changes(std::vector<ContactChange>& out) const {
+  out.clear();
+  const std::uint8_t* touch = contacts_.touching.data();
+  for (std::size_t k = 0; k < contacts_.size(); ++k)
+    if (touch[k] & 2u) out.push_back({contacts_.first[k], contacts_.second[k], (touch[k] & 1u) != 0});
+  if (!model_.has_walls()) return;
+  for (std::uint32_t i = 0; i < wall_touching_.size(); ++i) {
+    const std::uint8_t w = wall_touching_[i];
+    if (w & 4u) out.push_back({i, kBottomWall, (w & 1u) != 0});
+    if (w & 8u) out.push_back({i, kTopWall, (w & 2u) != 0});
+  }
+}
+
+void Simulation::force_chain(std::vector<ChainContact>& out) const {
+  out.clear();
+  const Bodies& b = bodies_;
+  const bool periodic_y = model_.y_boundary == YBoundary::periodic;
+  const bool friction = model_.frictional_grains();
+  for (std::size_t k = 0; k < contacts_.size(); ++k) {
+    if (!(contacts_.touching[k] & 1u)) continue;
+    const std::uint32_t i = contacts_.first[k], j = contacts_.second[k];
+    const double dx = minimum_image(b.x[i] - b.x[j], model_.box_x);
+    const double dy = periodic_y ? minimum_image(b.y[i] - b.y[j], model_.box_y) : b.y[i] - b.y[j];
+    const double r = std::sqrt(dx * dx + dy * dy);
+    const double nx = r > 0.0 ? dx / r : 1.0, ny = r > 0.0 ? dy / r : 0.0;
+    const double ft = friction ? pair_ft_[k] : 0.0;
+    // f = fn n + ft t with t = (-ny, nx), so fn = f . n exactly up to rounding.
+    out.push_back({i, j, pair_fx_[k] * nx + pair_fy_[k] * ny, ft});
+  }
 }
 
 // ---- Observables: reductions in body-id order, serial, so they never depend on threads.
@@ -433,7 +493,7 @@ double Simulation::largest_overlap() const {
 
 long Simulation::touching_pairs() const {
   long count = 0;
-  for (std::size_t k = 0; k < contacts_.size(); ++k) count += pair_fx_[k] != 0.0 || pair_fy_[k] != 0.0;
+  for (std::uint8_t t : contacts_.touching) count += t & 1u;
   return count;
 }
 

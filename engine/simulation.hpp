@@ -36,6 +36,19 @@ struct EngineState {
   double tracer_contact_x = 0.0, tracer_contact_y = 0.0;
 };
 
+// Wall ids in contact changes (bodies use their own ids).
+constexpr std::uint32_t kBottomWall = 0xFFFFFFFEu;
+constexpr std::uint32_t kTopWall = 0xFFFFFFFFu;
+
+struct ContactChange {
+  std::uint32_t first, second;  // first < second, or (body, wall id)
+  bool begin;                   // true: the contact formed; false: it broke
+};
+struct ChainContact {
+  std::uint32_t first, second;
+  double normal_force, tangential_force;  // along n (repulsive > 0) and t = e_z x n
+};
+
 class Simulation {
  public:
   // bodies: body 0 is the tracer when has_tracer. Forces are evaluated at once, so the
@@ -72,6 +85,10 @@ class Simulation {
   double elastic_energy() const;        // normal and tangential springs, walls included
   double largest_overlap() const;       // over touching pairs and walls
   long touching_pairs() const;
+  // Contacts that formed or broke in the last step, pairs in canonical order then walls.
+  void contact_changes(std::vector<ContactChange>& out) const;
+  // Every touching body pair with its forces (the force-chain network), canonical order.
+  void force_chain(std::vector<ChainContact>& out) const;
 
   // 64-bit digest of the full dynamic state in particle-id order (no timing in it).
   std::uint64_t state_digest() const;
@@ -80,6 +97,7 @@ class Simulation {
   struct RestoreTag {};
   Simulation(const Model& model, Bodies bodies, bool has_tracer, int threads, RestoreTag);
   template <bool Friction> void evaluate_pair_forces();
+  void restore_touching_flags();
   void evaluate_forces();
   template <bool PlateFriction> void half_kick(bool record_plate);
   void drift();
@@ -95,6 +113,7 @@ class Simulation {
   // Per-body wall springs and the x-forces of the walls and plate (for the balance).
   std::vector<double> wall_spring_bottom_, wall_spring_top_;
   std::vector<double> wall_fx_, plate_fx_;
+  std::vector<std::uint8_t> wall_touching_;  // bits: bottom, top touching; bottom, top changed
   // Rolling resistance over a half-kick h: omega <- omega * decay + torque * gain.
   std::vector<double> spin_decay_, spin_gain_;
   std::vector<ExternalForce> external_;

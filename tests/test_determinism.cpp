@@ -139,3 +139,33 @@ TEST(Determinism, SnapshotRestoreSplitRunIsBitwiseTheUnbrokenRun) {
             << friction << ": split at step " << split << " with " << threads << " threads";
   }
 }
+
+// The contact changes a restored engine reports (the event stream's contact begin/end) are
+// the unbroken run's, step by step, walls included.
+TEST(Determinism, RestoredEngineReportsTheSameContactChanges) {
+  Scenario s;
+  for (const auto& o : kCommon) s.apply_override(o);
+  const SceneSetup setup = build_scene(s, "");
+  Simulation reference(s.model(), setup.bodies, setup.has_tracer, 1);
+  reference.run(400);
+  Simulation restored = Simulation::restore(s.model(), reference.snapshot(), setup.has_tracer, 2);
+  std::vector<ContactChange> a, b;
+  long changes = 0, wall_changes = 0;
+  for (int k = 0; k < 1500; ++k) {
+    reference.step();
+    restored.step();
+    reference.contact_changes(a);
+    restored.contact_changes(b);
+    ASSERT_EQ(a.size(), b.size()) << "step " << reference.step_count();
+    for (std::size_t e = 0; e < a.size(); ++e) {
+      ASSERT_EQ(a[e].first, b[e].first);
+      ASSERT_EQ(a[e].second, b[e].second);
+      ASSERT_EQ(a[e].begin, b[e].begin);
+      wall_changes += a[e].second >= kBottomWall;
+    }
+    changes += a.size();
+  }
+  EXPECT_GT(changes, 10) << "the scene must actually make and break contacts";
+  EXPECT_EQ(reference.state_digest(), restored.state_digest());
+  std::printf("contact changes compared: %ld (walls %ld)\n", changes, wall_changes);
+}
