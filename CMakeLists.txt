@@ -20,16 +20,22 @@ find_package(Eigen3 REQUIRED NO_MODULE)
 find_package(tomlplusplus REQUIRED)
 find_package(CLI11 REQUIRED)
 find_package(nlohmann_json REQUIRED)
+find_package(HDF5 REQUIRED COMPONENTS C)
+find_package(PkgConfig)
+find_package(CapnProto REQUIRED)
 
 file(GLOB ENGINE_SOURCES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/engine/*.cpp)
 add_library(dragsim_engine STATIC ${ENGINE_SOURCES})
 target_include_directories(dragsim_engine PUBLIC ${CMAKE_SOURCE_DIR})
 target_link_libraries(dragsim_engine PUBLIC OpenMP::OpenMP_CXX)
+add_subdirectory(checkpoint)
+add_subdirectory(replay)
 
 file(GLOB SCENARIO_SOURCES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/tools/src/*.cpp)
 list(FILTER SCENARIO_SOURCES EXCLUDE REGEX "main\\.cpp$")
 add_library(dragsim_app STATIC ${SCENARIO_SOURCES})
-target_link_libraries(dragsim_app PUBLIC dragsim_engine tomlplusplus::tomlplusplus
+target_link_libraries(dragsim_app PUBLIC dragsim_engine dragsim_checkpoint dragsim_replay
+                      tomlplusplus::tomlplusplus
                       nlohmann_json::nlohmann_json)
 
 add_executable(dragsim tools/src/main.cpp)

@@ -1,12 +1,28 @@
 // The `dragsim` command line. Exit codes: 0 success, 2 bad input or usage, 1 a failure
-// while running.
+// while running (or an interrupted run, or an audit that found a divergence).
 #include <CLI/CLI.hpp>
 #include <cstdio>
+#include <cstdlib>
+#include <thread>
 
+#include "checkpoint/checkpoint.hpp"
 #include "engine/packing.hpp"
+#include "replay/event_stream.hpp"
 #include "tools/src/initial_state.hpp"
+#include "tools/src/replay_commands.hpp"
 #include "tools/src/run_command.hpp"
 #include "tools/src/scenario.hpp"
+
+namespace {
+
+// OpenMP's spinning barriers collapse when threads outnumber cores; wait passively then.
+// Set before the first parallel region; never changes results, only speed.
+void choose_wait_policy(int threads) {
+  if (std::getenv("OMP_WAIT_POLICY")) return;
+  if (threads > static_cast<int>(std::thread::hardware_concurrency())) setenv("OMP_WAIT_POLICY", "PASSIVE", 1);
+}
+
+}  // namespace
 
 int main(int argc, char** argv) {
   CLI::App app{"dragsim: a deterministic 2D DEM simulator of a disk dragged through granular matter"};
@@ -22,8 +38,45 @@ int main(int argc, char** argv) {
   run_cmd->add_option("--initial", run.initial_file,
                       "start from grains in FILE (LAMMPS data file, atom_style sphere, or CSV with x,y,diameter) "
                       "instead of a packing; grains overlapping the tracer are removed and counted");
-  run_cmd->add_flag("--force", run.force, "allow writing into an existing output directory");
+  run_cmd->add_flag("--force", run.force, "replace an existing output directory");
   run_cmd->add_flag("--quiet", run.quiet, "no progress line");
+
+  dragsim::ResumeOptions resume;
+  CLI::App* resume_cmd = app.add_subcommand("resume", "continue a run from its last good checkpoint");
+  resume_cmd->add_option("dir", resume.dir, "run directory")->required();
+  resume_cmd->add_option("--steps", resume.steps, "run to this absolute step (default: the run's target)")
+      ->check(CLI::NonNegativeNumber);
+  resume_cmd->add_option("--threads", resume.threads, "threads")->check(CLI::PositiveNumber);
+  resume_cmd->add_flag("--quiet", resume.quiet, "no progress line");
+
+  dragsim::BranchOptions branch;
+  CLI::App* branch_cmd = app.add_subcommand("branch", "start a new run from a checkpoint with changed parameters");
+  branch_cmd->add_option("checkpoint", branch.checkpoint, "checkpoint file (DIR/checkpoints/step_*.h5)")->required();
+  branch_cmd->add_option("--out", branch.out_dir, "new run directory")->required();
+  branch_cmd->add_option("--set", branch.overrides, "override a key: section.key=value (repeatable)");
+  branch_cmd->add_option("--steps", branch.steps, "steps after the branch point (default run.steps)")
+      ->check(CLI::NonNegativeNumber);
+  branch_cmd->add_option("--threads", branch.threads, "threads")->check(CLI::PositiveNumber);
+  branch_cmd->add_flag("--force", branch.force, "replace an existing output directory");
+  branch_cmd->add_flag("--quiet", branch.quiet, "no progress line");
+
+  std::string replay_dir, replay_out;
+  long replay_step = 0;
+  int tool_threads = 1;
+  CLI::App* replay_cmd = app.add_subcommand("replay", "rebuild the exact state at any step of a run");
+  replay_cmd->add_option("dir", replay_dir, "run directory")->required();
+  replay_cmd->add_option("--step", replay_step, "the step to rebuild")->required()->check(CLI::NonNegativeNumber);
+  replay_cmd->add_option("--out", replay_out, "output HDF5 file (checkpoint format)")->required();
+  replay_cmd->add_option("--threads", tool_threads, "threads")->check(CLI::PositiveNumber);
+
+  std::string audit_dir;
+  CLI::App* audit_cmd = app.add_subcommand("audit", "re-run every checkpoint interval and compare digests");
+  audit_cmd->add_option("dir", audit_dir, "run directory")->required();
+  audit_cmd->add_option("--threads", tool_threads, "threads")->check(CLI::PositiveNumber);
+
+  std::string inspect_path;
+  CLI::App* inspect_cmd = app.add_subcommand("inspect", "show what a checkpoint or event stream holds");
+  inspect_cmd->add_option("file", inspect_path, "checkpoint or event stream")->required();
 
   std::string resolve_path;
   std::vector<std::string> resolve_sets;
@@ -38,7 +91,13 @@ int main(int argc, char** argv) {
     return code == 0 ? 0 : 2;
   }
   try {
+    choose_wait_policy(std::max({run.threads, resume.threads, branch.threads, tool_threads}));
     if (*run_cmd) return dragsim::run_command(run);
+    if (*resume_cmd) return dragsim::resume_command(resume);
+    if (*branch_cmd) return dragsim::branch_command(branch);
+    if (*replay_cmd) return dragsim::replay_command(replay_dir, replay_step, replay_out, tool_threads);
+    if (*audit_cmd) return dragsim::audit_command(audit_dir, tool_threads);
+    if (*inspect_cmd) return dragsim::inspect_command(inspect_path);
     if (*resolve_cmd) {
       dragsim::Scenario s = resolve_path.empty() ? dragsim::Scenario() : dragsim::Scenario::from_file(resolve_path);
       for (const std::string& o : resolve_sets) s.apply_override(o);
@@ -54,6 +113,12 @@ int main(int argc, char** argv) {
     return 2;
   } catch (const dragsim::PackingError& e) {
     std::fprintf(stderr, "dragsim: packing error: %s\n", e.what());
+    return 2;
+  } catch (const dragsim::CheckpointError& e) {
+    std::fprintf(stderr, "dragsim: checkpoint error: %s\n", e.what());
+    return 2;
+  } catch (const dragsim::EventStreamError& e) {
+    std::fprintf(stderr, "dragsim: event stream error: %s\n", e.what());
     return 2;
   } catch (const dragsim::RunFailure& e) {
     std::fprintf(stderr, "dragsim: run failed: %s\n", e.what());

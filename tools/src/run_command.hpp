@@ -1,5 +1,5 @@
-// `dragsim run`: resolve a scenario, build the scene, step it with a progress line, and
-// write scenario.toml, tracer.csv, summary.json and log.txt into a fresh output directory.
+// The run-directory commands: `run` (a new run), `resume` (continue from the last good
+// checkpoint) and `branch` (a new run from any checkpoint with changed parameters).
 #pragma once
 #include <stdexcept>
 #include <string>
@@ -18,12 +18,31 @@ struct RunOptions {
   bool quiet = false;  // no progress line
 };
 
+struct ResumeOptions {
+  std::string dir;
+  long steps = -1;    // new absolute target; default: the run's own
+  int threads = -1;
+  bool quiet = false;
+};
+
+struct BranchOptions {
+  std::string checkpoint;
+  std::string out_dir;
+  long steps = -1;    // steps to run after the branch point; default run.steps
+  int threads = -1;
+  std::vector<std::string> overrides;
+  bool force = false;
+  bool quiet = false;
+};
+
 // A failure while running (exit code 1), as opposed to bad input (exit code 2).
 struct RunFailure : std::runtime_error {
   using std::runtime_error::runtime_error;
 };
 
-// Returns the exit code. Bad input throws ScenarioError, InputError or PackingError.
+// Each returns the exit code. Bad input throws ScenarioError, InputError or PackingError.
 int run_command(const RunOptions& options);
+int resume_command(const ResumeOptions& options);
+int branch_command(const BranchOptions& options);
 
 }  // namespace dragsim

@@ -77,6 +77,16 @@ const std::vector<KeySpec>& schema() {
        "FIRE iteration budget"},
       {"output.sample_every", Kind::integer, std::int64_t{10}, 1, 1e12, false, false, {}, false,
        "steps between tracer samples (tracer.csv, means)"},
+      {"output.checkpoint_every", Kind::integer, std::int64_t{10000}, 1, 1e15, false, false, {}, false,
+       "steps between checkpoints (also one at the start and at the end)"},
+      {"output.keep_checkpoints", Kind::integer, std::int64_t{0}, 0, 1e9, false, false, {}, false,
+       "checkpoints kept, newest first; 0 = all (audit needs them all); at least 2 otherwise"},
+      {"output.events", Kind::boolean, true, 0, 0, false, false, {}, false,
+       "write the contact-event stream (events/)"},
+      {"output.digest_every", Kind::integer, std::int64_t{1000}, 1, 1e15, false, false, {}, false,
+       "steps between state digests in the event stream"},
+      {"output.force_chain_every", Kind::integer, std::int64_t{0}, 0, 1e15, false, false, {}, false,
+       "steps between force-chain frames in the event stream; 0 = none"},
   };
   return specs;
 }
@@ -265,6 +275,23 @@ void Scenario::apply_file(const std::string& path) {
       throw ScenarioError(path + ": extends \"" + *name + "\", but " + parent_path + " does not exist");
     apply_file(parent_path);
   }
+  apply_table(table, path);
+}
+
+void Scenario::apply_text(const std::string& text, const std::string& origin) {
+  toml::table table;
+  try {
+    table = toml::parse(text, origin);
+  } catch (const toml::parse_error& e) {
+    std::ostringstream msg;
+    msg << origin << ":" << e.source().begin.line << ":" << e.source().begin.column << ": " << e.description();
+    throw ScenarioError(msg.str());
+  }
+  if (table.contains("extends")) throw ScenarioError(origin + ": a stored scenario cannot use extends");
+  apply_table(table, origin);
+}
+
+void Scenario::apply_table(const toml::table& table, const std::string& path) {
   std::map<std::string, ScenarioValue> layer;
   for (const auto& [section_key, section_node] : table) {
     const std::string section(section_key.str());
@@ -293,6 +320,11 @@ double Scenario::real(const std::string& key) const { return std::get<double>(va
 std::int64_t Scenario::integer(const std::string& key) const { return std::get<std::int64_t>(values_.at(key)); }
 bool Scenario::boolean(const std::string& key) const { return std::get<bool>(values_.at(key)); }
 const std::string& Scenario::text(const std::string& key) const { return std::get<std::string>(values_.at(key)); }
+
+std::string Scenario::value_text(const std::string& key) const {
+  auto it = values_.find(key);
+  return it == values_.end() ? std::string() : format_value(it->second);
+}
 
 std::string Scenario::to_toml() const {
   std::ostringstream out;

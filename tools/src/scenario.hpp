@@ -9,6 +9,8 @@
 #include <variant>
 #include <vector>
 
+#include <toml++/toml.h>
+
 #include "engine/model.hpp"
 #include "engine/packing.hpp"
 
@@ -26,6 +28,7 @@ class Scenario {
   static Scenario from_file(const std::string& path);
 
   void apply_file(const std::string& path);                  // one layer; may `extends`
+  void apply_text(const std::string& toml, const std::string& origin);  // a stored scenario
   void apply_override(const std::string& assignment);        // "section.key=value"
   void set(const std::string& key, const ScenarioValue& v);  // "section.key", typed
 
@@ -34,6 +37,7 @@ class Scenario {
   bool boolean(const std::string& key) const;
   const std::string& text(const std::string& key) const;
   bool has(const std::string& key) const { return values_.count(key) != 0; }
+  std::string value_text(const std::string& key) const;  // as written in TOML; "" when unset
 
   // The resolved scenario as TOML, every key spelled out, re-loadable.
   std::string to_toml() const;
@@ -48,6 +52,7 @@ class Scenario {
 
  private:
   void validate(const std::string& key, const ScenarioValue& v) const;
+  void apply_table(const toml::table& table, const std::string& origin);
   void apply_layer(const std::map<std::string, ScenarioValue>& layer, const std::string& origin);
   std::map<std::string, ScenarioValue> values_;
 };

@@ -1,0 +1,31 @@
+# The contact-event stream library (zstd frames of Cap'n Proto messages) and, with
+# -DDRAGSIM_FUZZ=ON under clang, a libFuzzer harness for its reader.
+# zstd comes from the dragsim_zstd target that checkpoint/ defines; the same lookup here
+# keeps this directory buildable on its own (whichever directory runs first defines it).
+if(NOT TARGET dragsim_zstd)
+  find_package(PkgConfig REQUIRED)
+  pkg_check_modules(ZSTD REQUIRED IMPORTED_TARGET libzstd)
+  add_library(dragsim_zstd INTERFACE)
+  target_link_libraries(dragsim_zstd INTERFACE PkgConfig::ZSTD)
+endif()
+
+capnp_generate_cpp(EVENTS_CAPNP_SRCS EVENTS_CAPNP_HDRS events.capnp)
+
+add_library(dragsim_replay STATIC event_stream.cpp ${EVENTS_CAPNP_SRCS})
+# The generated header lands in the build tree as replay/events.capnp.h.
+target_include_directories(dragsim_replay PUBLIC ${CMAKE_SOURCE_DIR} ${CMAKE_BINARY_DIR})
+target_link_libraries(dragsim_replay PUBLIC CapnProto::capnp dragsim_zstd)
+
+option(DRAGSIM_FUZZ "Build the libFuzzer harness for the event-stream reader (clang only)" OFF)
+if(DRAGSIM_FUZZ)
+  if(NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")
+    message(FATAL_ERROR "DRAGSIM_FUZZ needs clang (libFuzzer); configure with CXX=clang++-14")
+  endif()
+  # Own copy of the sources, instrumented; the normal library stays uninstrumented.
+  add_executable(fuzz_event_stream ${CMAKE_SOURCE_DIR}/tests/fuzz/fuzz_event_stream.cpp
+                 event_stream.cpp ${EVENTS_CAPNP_SRCS})
+  target_include_directories(fuzz_event_stream PRIVATE ${CMAKE_SOURCE_DIR} ${CMAKE_BINARY_DIR})
+  target_compile_options(fuzz_event_stream PRIVATE -g -fsanitize=fuzzer,address,undefined)
+  target_link_options(fuzz_event_stream PRIVATE -fsanitize=fuzzer,address,undefined)
+  target_link_libraries(fuzz_event_stream PRIVATE CapnProto::capnp dragsim_zstd)
+endif()

@@ -1,0 +1,298 @@
+// The stepping loop of run, resume and branch. Order inside a step never depends on what
+// is written: the engine steps, then observers read it.
+#include "tools/src/run_driver.hpp"
+
+#include <unistd.h>
+
+#include <atomic>
+#include <chrono>
+#include <cmath>
+#include <csignal>
+#include <cstdio>
+#include <fstream>
+#include <iomanip>
+#include <memory>
+#include <sstream>
+
+#include "checkpoint/checkpoint.hpp"
+#include "engine/restitution.hpp"
+#include "replay/event_stream.hpp"
+#include "tools/src/run_command.hpp"
+#include "tools/src/summary.hpp"
+#include "tools/src/tracer_log.hpp"
+
+namespace dragsim {
+namespace fs = std::filesystem;
+
+namespace {
+
+std::atomic<int> stop_signal{0};
+extern "C" void on_stop_signal(int sig) { stop_signal = sig; }
+
+// Refuses to continue from a state that has blown up, naming the likely cause.
+void check_stability(const Simulation& sim, double contact_time) {
+  const Bodies& b = sim.bodies();
+  for (std::size_t i = 0; i < b.size(); ++i) {
+    if (!std::isfinite(b.x[i] + b.y[i] + b.vx[i] + b.vy[i] + b.omega[i])) {
+      std::ostringstream msg;
+      msg << "the state blew up at step " << sim.step_count() << ": body " << i
+          << " has a non-finite position or velocity. Likely cause: dt too large for k_n and m: "
+             "contact time is " << contact_time << ", dt is " << sim.model().dt;
+      throw RunFailure(msg.str());
+    }
+  }
+  const double overlap = sim.largest_overlap();
+  if (overlap > 0.5) {
+    std::ostringstream msg;
+    msg << "the state blew up at step " << sim.step_count() << ": an overlap of " << overlap
+        << " d (over half a small grain). Likely cause: dt too large for k_n and m (contact time is "
+        << contact_time << ", dt is " << sim.model().dt << ") or a force too large for k_n";
+    throw RunFailure(msg.str());
+  }
+}
+
+class Progress {
+ public:
+  Progress(long first, long total, bool enabled)
+      : first_(first), total_(total), tty_(enabled && isatty(STDERR_FILENO)), enabled_(enabled),
+        start_(Clock::now()), last_(start_) {}
+  void update(long step, double v, double drag) {
+    const auto now = Clock::now();
+    const double since = std::chrono::duration<double>(now - last_).count();
+    const int decile = static_cast<int>(10 * (step - first_) / std::max(total_ - first_, 1L));
+    const bool print = tty_ ? since >= 0.5 : decile > last_decile_;
+    if (!enabled_ || !print) return;
+    last_ = now;
+    last_decile_ = decile;
+    const double elapsed = std::chrono::duration<double>(now - start_).count();
+    const double rate = (step - first_) / std::max(elapsed, 1e-9);
+    std::fprintf(stderr, "%sstep %ld/%ld (%3.0f%%)  %.0f steps/s  ETA %.0f s  V=%.4f  F_drag=%.4f%s",
+                 tty_ ? "\r" : "", step, total_, 100.0 * step / total_, rate, (total_ - step) / rate, v, drag,
+                 tty_ ? "   " : "\n");
+  }
+  void finish() {
+    if (tty_) std::fprintf(stderr, "\n");
+  }
+
+ private:
+  using Clock = std::chrono::steady_clock;
+  long first_, total_;
+  bool tty_, enabled_;
+  Clock::time_point start_, last_;
+  int last_decile_ = 0;
+};
+
+TracerRow sample(const Simulation& sim) {
+  const Bodies& b = sim.bodies();
+  const ForceBalance f = sim.force_balance();
+  double gvx = 0.0, gvy = 0.0;
+  sim.grain_mean_velocity(gvx, gvy);
+  const bool t = sim.has_tracer();
+  return {sim.step_count(), sim.time(), t ? b.x[0] + sim.model().box_x * b.image_x[0] : NAN, t ? b.y[0] : NAN,
+          t ? b.vx[0] : NAN, t ? b.vy[0] : NAN, f.tracer_contact_x, f.tracer_contact_y, t ? b.omega[0] : NAN,
+          gvx, f.wall_x, f.plate_x};
+}
+
+// Everything the observers write, in one place, so the step loop stays short.
+class Outputs {
+ public:
+  Outputs(Simulation& sim, const Scenario& scenario, const RunDirectory& dir, const RunRecord& record,
+          const DriverOptions& options)
+      : sim_(sim), scenario_(scenario), dir_(dir), record_(record),
+        tracer_(dir.tracer_csv(), sim.step_count()),
+        sample_every_(scenario.integer("output.sample_every")),
+        checkpoint_every_(scenario.integer("output.checkpoint_every")),
+        keep_(scenario.integer("output.keep_checkpoints")),
+        digest_every_(scenario.integer("output.digest_every")),
+        chain_every_(scenario.integer("output.force_chain_every")),
+        scenario_text_(scenario.to_toml()), fingerprint_(build_fingerprint()) {
+    if (keep_ == 1)
+      throw ScenarioError("output.keep_checkpoints = 1 would delete the previous checkpoint before the new one is "
+                          "safe; use 0 (all) or at least 2");
+    fs::create_directories(dir.checkpoints());
+    if (scenario.boolean("output.events")) {
+      fs::create_directories(dir.events().parent_path());
+      try {
+        events_ = std::make_unique<EventWriter>(dir.events().string(), fingerprint_,
+                                                options.fresh ? 0 : options.events_offset);
+      } catch (const EventStreamError& e) {
+        throw RunFailure(e.what());
+      }
+    }
+  }
+
+  // Called after every step (and once for the start state of a fresh run).
+  void observe(bool start) {
+    const long step = sim_.step_count();
+    if (events_) {
+      sim_.contact_changes(changes_);
+      for (const ContactChange& c : changes_) {
+        if (c.begin)
+          events_->add(ContactBegin{step, c.first, c.second});
+        else
+          events_->add(ContactEnd{step, c.first, c.second});
+      }
+    }
+    if (step % sample_every_ == 0 || start) {
+      const TracerRow row = sample(sim_);
+      tracer_.append(row);
+      last_row_ = row;
+      if (events_)
+        events_->add(TracerSampleEvent{step, row.time, row.x, row.y, row.vx, row.vy, row.fx_contact,
+                                       row.fy_contact, row.omega});
+    }
+    if (events_ && (step % digest_every_ == 0 || start)) events_->add(DigestEvent{step, sim_.state_digest()});
+    if (events_ && chain_every_ > 0 && step % chain_every_ == 0) {
+      sim_.force_chain(chain_);
+      ForceChainFrame frame{step, {}, {}, {}, {}};
+      for (const ChainContact& c : chain_) {
+        frame.first.push_back(c.first);
+        frame.second.push_back(c.second);
+        frame.normal_force.push_back(c.normal_force);
+        frame.tangential_force.push_back(c.tangential_force);
+      }
+      events_->add(frame);
+    }
+    if (start || step % checkpoint_every_ == 0) checkpoint();
+  }
+
+  // Flushes the samples and events, then writes a checkpoint that records the stream's
+  // length, so a resume can cut both back to exactly this step.
+  void checkpoint() {
+    const long step = sim_.step_count();
+    if (step == last_checkpoint_) return;
+    tracer_.sync();
+    CheckpointMeta meta;
+    if (events_) {
+      try {
+        events_->flush();
+      } catch (const EventStreamError& e) {
+        throw RunFailure(e.what());
+      }
+      meta.events_offset = events_->offset();
+    }
+    const EngineState state = sim_.snapshot();
+    meta.step = step;
+    meta.state_digest = sim_.state_digest();
+    meta.has_tracer = sim_.has_tracer();
+    meta.scenario_toml = scenario_text_;
+    meta.fingerprint = fingerprint_;
+    nlohmann::ordered_json provenance;
+    provenance["run_directory"] = fs::absolute(dir_.root()).string();
+    provenance["target_step"] = record_.target_step;
+    provenance["branched_from"] = record_.branched_from;
+    provenance["branched_at_step"] = record_.branched_at_step;
+    meta.provenance = provenance.dump();
+    try {
+      const std::uint64_t bytes = write_checkpoint(dir_.checkpoint(step).string(), state, meta);
+      compression_ratio_ = static_cast<double>(raw_state_bytes(state)) / static_cast<double>(bytes);
+    } catch (const CheckpointError& e) {
+      throw RunFailure(e.what());
+    }
+    last_checkpoint_ = step;
+    if (keep_ >= 2) {
+      auto all = dir_.list_checkpoints();
+      for (std::size_t k = 0; k + keep_ < all.size(); ++k) fs::remove(all[k].second);
+    }
+  }
+
+  const TracerRow& last_row() const { return last_row_; }
+  double compression_ratio() const { return compression_ratio_; }
+  void finish() {
+    if (events_) events_->flush();
+    tracer_.sync();
+  }
+
+ private:
+  Simulation& sim_;
+  const Scenario& scenario_;
+  const RunDirectory& dir_;
+  const RunRecord& record_;
+  TracerLog tracer_;
+  std::unique_ptr<EventWriter> events_;
+  long sample_every_, checkpoint_every_, keep_, digest_every_, chain_every_;
+  std::string scenario_text_, fingerprint_;
+  std::vector<ContactChange> changes_;
+  std::vector<ChainContact> chain_;
+  TracerRow last_row_{};
+  long last_checkpoint_ = -1;
+  double compression_ratio_ = NAN;
+};
+
+}  // namespace
+
+std::string hex_digest(std::uint64_t v) {
+  std::ostringstream s;
+  s << std::hex << std::setw(16) << std::setfill('0') << v;
+  return s.str();
+}
+
+Logger::Logger(const fs::path& path, bool quiet) : path_(path), quiet_(quiet) {}
+
+void Logger::operator()(const std::string& line) {
+  std::ofstream log(path_, std::ios::app);
+  log << line << "\n";
+  if (!quiet_) std::fprintf(stderr, "%s\n", line.c_str());
+}
+
+int drive_run(Simulation& sim, const Scenario& scenario, const RunDirectory& dir, const RunRecord& record,
+              const DriverOptions& options, Logger& say) {
+  const Model& model = sim.model();
+  const long target = record.target_step;
+  const double small_mass = std::pow(scenario.real("grains.small_diameter"), 2);
+  const double contact_time = contact_duration(model.normal_stiffness, model.normal_damping, 0.5 * small_mass);
+  Outputs outputs(sim, scenario, dir, record, options);
+  if (options.fresh) outputs.observe(true);
+
+  stop_signal = 0;
+  auto previous_int = std::signal(SIGINT, on_stop_signal);
+  auto previous_term = std::signal(SIGTERM, on_stop_signal);
+  const long first = sim.step_count();
+  Progress progress(first, target, !options.quiet);
+  const long sample_every = scenario.integer("output.sample_every");
+  const long stability_every = std::max(1000L, sample_every);
+  double window_v = 0.0, window_f = 0.0;
+  long window_n = 0;
+  const auto loop_start = std::chrono::steady_clock::now();
+  while (sim.step_count() < target && !stop_signal) {
+    sim.step();
+    outputs.observe(false);
+    const long step = sim.step_count();
+    if (step % sample_every == 0) {
+      window_v += -outputs.last_row().vx;
+      window_f += outputs.last_row().fx_contact;
+      if (++window_n >= 50) {
+        progress.update(step, window_v / window_n, window_f / window_n);
+        window_v = window_f = 0.0;
+        window_n = 0;
+      }
+    }
+    if (step % stability_every == 0) check_stability(sim, contact_time);
+  }
+  const double loop_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - loop_start).count();
+  progress.finish();
+  std::signal(SIGINT, previous_int);
+  std::signal(SIGTERM, previous_term);
+  check_stability(sim, contact_time);
+  outputs.checkpoint();  // the end of the run, or where the signal stopped it
+  outputs.finish();
+  const long done = sim.step_count() - first;
+
+  LoopStats stats{done, loop_seconds, outputs.compression_ratio()};
+  const std::string report = write_summary(sim, scenario, dir, record, stats);
+  say(report);
+  std::ostringstream m;
+  m << std::setprecision(5) << "done: step " << sim.step_count() << " (" << done << " steps in " << loop_seconds
+    << " s, " << (done ? loop_seconds * 1e9 / (static_cast<double>(done) * sim.bodies().size()) : 0.0)
+    << " ns per particle-step), digest " << hex_digest(sim.state_digest());
+  say(m.str());
+  if (stop_signal) {
+    say("interrupted by signal " + std::to_string(stop_signal.load()) + " at step " +
+        std::to_string(sim.step_count()) + "; a checkpoint was written. Continue with: dragsim resume " +
+        dir.root().string());
+    return 1;
+  }
+  return 0;
+}
+
+}  // namespace dragsim

@@ -1,0 +1,39 @@
+// Steps a simulation to its target while writing a run directory: tracer samples, the
+// event stream, periodic crash-safe checkpoints, a progress line, and at the end the
+// summary. Output never feeds back into the trajectory (promise P2).
+#pragma once
+#include <cstdint>
+#include <functional>
+#include <string>
+
+#include "engine/simulation.hpp"
+#include "tools/src/run_directory.hpp"
+#include "tools/src/scenario.hpp"
+
+namespace dragsim {
+
+struct DriverOptions {
+  bool quiet = false;
+  bool fresh = true;                 // a new run: write the start checkpoint and step events
+  std::uint64_t events_offset = 0;   // resume: cut the event stream back to this
+};
+
+class Logger {
+ public:
+  Logger(const std::filesystem::path& path, bool quiet);
+  void operator()(const std::string& line);
+
+ private:
+  std::filesystem::path path_;
+  bool quiet_;
+};
+
+// Returns the exit code: 0 when the target was reached, 1 when interrupted by a signal
+// (after writing a checkpoint). Throws RunFailure on a blow-up or an I/O failure.
+int drive_run(Simulation& sim, const Scenario& scenario, const RunDirectory& dir, const RunRecord& record,
+              const DriverOptions& options, Logger& say);
+
+// Cuts and checks the hex digest text used in files and messages.
+std::string hex_digest(std::uint64_t v);
+
+}  // namespace dragsim

@@ -1,0 +1,148 @@
+#include "tools/src/summary.hpp"
+
+#include <cmath>
+#include <iomanip>
+#include <nlohmann/json.hpp>
+#include <sstream>
+
+#include "engine/restitution.hpp"
+#include "tools/src/perfect_fluid.hpp"
+#include "tools/src/run_driver.hpp"
+#include "tools/src/scene_setup.hpp"
+#include "tools/src/statistics.hpp"
+#include "tools/src/tracer_log.hpp"
+
+namespace dragsim {
+using Json = nlohmann::ordered_json;
+
+namespace {
+Json number_or_null(double v) { return std::isfinite(v) ? Json(v) : Json(nullptr); }
+}  // namespace
+
+std::string write_summary(const Simulation& sim, const Scenario& scenario, const RunDirectory& dir,
+                          const RunRecord& record, const LoopStats& stats) {
+  const Model& model = sim.model();
+  const bool has_tracer = sim.has_tracer();
+  const std::vector<TracerRow> rows = read_tracer_log(dir.tracer_csv());
+  const AreaFraction phi = area_fraction(sim.bodies(), has_tracer, model.box_x, model.box_y);
+
+  // Steady window: MSER-5 on the tracer speed; means and block errors over it.
+  std::vector<double> v_lab, v_rel, drag, wall, plate;
+  for (const TracerRow& s : rows) {
+    v_lab.push_back(-s.vx);
+    v_rel.push_back(-(s.vx - s.grains_vx));
+    drag.push_back(s.fx_contact);
+    wall.push_back(s.wall_fx);
+    plate.push_back(s.plate_fx);
+  }
+  const std::size_t begin = mser5_truncation(v_lab), end = rows.size();
+  const BlockMean V = block_average(v_lab, begin, end), Vr = block_average(v_rel, begin, end);
+  const BlockMean F = block_average(drag, begin, end);
+  const BlockMean W = block_average(wall, begin, end), P = block_average(plate, begin, end);
+
+  // Effective restitution of each pair type (MODEL.md table).
+  const double ms = std::pow(scenario.real("grains.small_diameter"), 2);
+  const double ml = std::pow(scenario.real("grains.large_diameter"), 2);
+  const double mt = has_tracer ? sim.bodies().mass[0] : 0.0;
+  auto e_of = [&](double m_eff) { return restitution_coefficient(model.normal_stiffness, model.normal_damping, m_eff); };
+  Json restitution = {{"small_small", e_of(reduced_mass(ms, ms))}, {"small_large", e_of(reduced_mass(ms, ml))},
+                      {"large_large", e_of(reduced_mass(ml, ml))}, {"small_wall", e_of(ms)},
+                      {"large_wall", e_of(ml)}};
+  double e_tracer = NAN;
+  if (has_tracer) {
+    restitution["small_tracer"] = e_of(reduced_mass(ms, mt));
+    restitution["large_tracer"] = e_of(reduced_mass(ml, mt));
+    e_tracer = 0.5 * (e_of(reduced_mass(ms, mt)) + e_of(reduced_mass(ml, mt)));  // 50:50 by number
+    restitution["grain_tracer_number_weighted"] = e_tracer;
+  }
+
+  Json summary;
+  summary["steps"] = sim.step_count();
+  summary["time"] = sim.time();
+  summary["particles"] = sim.bodies().size();
+  summary["grains"] = sim.bodies().size() - (has_tracer ? 1 : 0);
+  summary["phi"] = phi.nominal;
+  summary["phi_free_area"] = phi.free_area;
+  summary["state_digest"] = hex_digest(sim.state_digest());
+  summary["threads"] = sim.threads();
+  summary["initial_state"] = record.initial_state;
+  if (!record.branched_from.empty())
+    summary["branched_from"] = {{"checkpoint", record.branched_from}, {"step", record.branched_at_step},
+                                {"state_digest", record.branched_digest}};
+  const double fex = model.tracer_drive == TracerDrive::force && has_tracer ? model.tracer_force : 0.0;
+  std::ostringstream report;
+  if (has_tracer) {
+    Json tracer;
+    tracer["V_mean"] = number_or_null(V.mean);
+    tracer["V_stderr"] = number_or_null(V.stderr_);
+    tracer["V_rel_mean"] = number_or_null(Vr.mean);
+    tracer["V_rel_stderr"] = number_or_null(Vr.stderr_);
+    tracer["F_drag_mean"] = number_or_null(F.mean);
+    tracer["F_drag_stderr"] = number_or_null(F.stderr_);
+    tracer["F_ex"] = fex;
+    tracer["steady_window"] = {
+        {"first_step", begin < end ? rows[begin].step : 0},
+        {"last_step", end ? rows[end - 1].step : 0},
+        {"samples", end - begin},
+        {"blocks", V.blocks},
+        {"method", "MSER-5 truncation of the tracer speed series (White 1997), then the mean and the standard "
+                   "error from 16 equal blocks of the remaining samples"}};
+    summary["tracer"] = tracer;
+
+    const bool frictional = model.frictional_grains();
+    const double theta0 = frictional ? 70.0 : 80.0;
+    const double rho = 4.0 * phi.nominal / M_PI;
+    const double D = 2.0 * sim.bodies().radius[0];
+    const double coefficient = perfect_fluid_drag_coefficient(e_tracer, theta0, D, rho);
+    summary["perfect_fluid"] = {
+        {"e_used", e_tracer},
+        {"e_meaning", "number-weighted grain-tracer restitution at this eta_n (MODEL.md)"},
+        {"theta0_deg", theta0},
+        {"theta0_source", frictional ? "paper's value for frictional grains" : "paper's value for frictionless grains"},
+        {"F_over_phi_per_V2", coefficient / phi.nominal},
+        {"F_drag_at_V_rel", number_or_null(coefficient * Vr.mean * Vr.mean)},
+        {"V_at_F_drag", number_or_null(F.mean > 0 ? std::sqrt(F.mean / coefficient) : NAN)}};
+    report << std::setprecision(4) << "tracer: V = " << V.mean << " +- " << V.stderr_ << " (lab), V_rel = " << Vr.mean
+           << " +- " << Vr.stderr_ << ", F_drag = " << F.mean << " +- " << F.stderr_ << " (F_ex = " << fex
+           << "), steady window from step " << (begin < end ? rows[begin].step : 0) << "\n"
+           << "perfect fluid, e = " << e_tracer << " (number-weighted grain-tracer restitution at eta_n = "
+           << model.normal_damping << "), theta0 = " << theta0 << " deg: F = " << coefficient / phi.nominal
+           << " phi V^2 = " << coefficient * Vr.mean * Vr.mean << " at V_rel; measured F_drag / (phi V_rel^2) = "
+           << F.mean / (phi.nominal * Vr.mean * Vr.mean) << "\n";
+  }
+  {
+    Json balance;
+    balance["F_ex"] = -fex;
+    balance["wall_tangential_x"] = number_or_null(W.mean);
+    balance["plate_friction_x"] = number_or_null(P.mean);
+    balance["residual_x"] = number_or_null(-fex + W.mean + P.mean);
+    balance["meaning"] = "time means over the steady window of the x-forces on the whole bed; in a steady state "
+                         "they sum to zero";
+    std::string flag = "ok";
+    double total_mass = 0.0;
+    for (double m : sim.bodies().mass) total_mass += m;
+    const double plate_capacity = model.plate_friction * model.gravity * total_mass;
+    if ((!model.has_walls() || model.wall_friction == 0.0) && fex > plate_capacity)
+      flag = "F_ex exceeds what the plate can take (mu g sum m = " + std::to_string(plate_capacity) +
+             ") and no wall takes x-momentum: the bed accelerates, there is no steady state";
+    else if (fex > 0.0 && std::fabs(-fex + W.mean + P.mean) > 0.1 * fex)
+      flag = "not steady: the x-forces on the bed do not balance (residual over 10% of F_ex); the bed is still "
+             "accelerating, so run longer or check the sinks";
+    balance["flag"] = flag;
+    summary["momentum_balance"] = balance;
+    report << "momentum balance: " << flag;
+  }
+  summary["effective_restitution"] = restitution;
+  summary["contact_time_small_small"] = contact_duration(model.normal_stiffness, model.normal_damping, 0.5 * ms);
+  summary["loop_steps"] = stats.steps;
+  summary["loop_seconds"] = stats.seconds;
+  summary["steps_per_second"] = stats.steps / std::max(stats.seconds, 1e-12);
+  summary["ns_per_particle_step"] =
+      stats.steps ? stats.seconds * 1e9 / (static_cast<double>(stats.steps) * sim.bodies().size()) : 0.0;
+  summary["list_rebuilds"] = sim.contacts().rebuild_count();
+  summary["checkpoint_compression_ratio"] = number_or_null(stats.compression_ratio);
+  write_file_atomically(dir.summary(), summary.dump(2) + "\n");
+  return report.str();
+}
+
+}  // namespace dragsim
