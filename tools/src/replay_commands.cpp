@@ -85,21 +85,31 @@ int audit_command(const std::string& dir_path, int threads) {
   std::string note;
   const std::map<long, std::uint64_t> digests = stream_digests(dir, note);
   if (!note.empty()) std::printf("note: %s\n", note.c_str());
+  // Every file must be whole and from this build before any interval is re-run.
   const std::string here = build_fingerprint();
+  for (const auto& [step, path] : all) {
+    CheckpointMeta meta;
+    try {
+      meta = read_checkpoint_meta(path.string());
+    } catch (const CheckpointError& e) {
+      std::printf("audit: FAILED: checkpoint %s is damaged: %s\n", path.c_str(), e.what());
+      return 2;
+    }
+    if (meta.fingerprint != here) {
+      std::printf("audit: CANNOT REPLAY: %s was written by a build that cannot replay it bitwise here\n"
+                  "  file:  %s\n  this:  %s\n", path.c_str(), meta.fingerprint.c_str(), here.c_str());
+      return 2;
+    }
+    auto logged = digests.find(meta.step);
+    if (logged != digests.end() && logged->second != meta.state_digest) {
+      std::printf("audit: DIVERGED at step %ld: checkpoint %s has digest %s, the live run logged %s\n", meta.step,
+                  path.c_str(), hex_digest(meta.state_digest).c_str(), hex_digest(logged->second).c_str());
+      return 1;
+    }
+  }
   long checked_digests = 0;
   for (std::size_t k = 0; k < all.size(); ++k) {
-    Checkpoint ckpt;
-    try {
-      ckpt = read_checkpoint(all[k].second.string());
-    } catch (const CheckpointError& e) {
-      std::printf("audit: FAILED: checkpoint %s is damaged: %s\n", all[k].second.c_str(), e.what());
-      return 2;
-    }
-    if (ckpt.meta.fingerprint != here) {
-      std::printf("audit: CANNOT REPLAY: %s was written by a build that this one cannot replay bitwise\n"
-                  "  file:  %s\n  this:  %s\n", all[k].second.c_str(), ckpt.meta.fingerprint.c_str(), here.c_str());
-      return 2;
-    }
+    const Checkpoint ckpt = read_or_input_error(all[k].second);
     Simulation sim = restore_checkpoint(ckpt, all[k].second.string(), threads);
     if (sim.state_digest() != ckpt.meta.state_digest) {
       std::printf("audit: DIVERGED at step %ld: checkpoint %s restores to digest %s, not its recorded %s\n",

@@ -84,7 +84,7 @@ int run_command(const RunOptions& options) {
   const RunDirectory dir(options.out_dir);
   prepare_directory(dir.root(), options.force);
   write_file_atomically(dir.scenario(), scenario.to_toml());
-  Logger say(dir.log(), options.quiet);
+  Logger say(dir.log());
   SceneSetup setup = build_or_clean(scenario, options.initial_file, dir.root());
   announce(say, setup, model, !options.initial_file.empty());
 
@@ -107,7 +107,7 @@ int resume_command(const ResumeOptions& options) {
   if (options.steps >= 0) record.target_step = options.steps;
   const Model model = scenario.model();
   const int threads = static_cast<int>(scenario.integer("run.threads"));
-  Logger say(dir.log(), options.quiet);
+  Logger say(dir.log());
 
   // The newest checkpoint that reads back whole; damaged ones are named and skipped.
   auto all = dir.list_checkpoints();
@@ -169,7 +169,7 @@ int branch_command(const BranchOptions& options) {
   const RunDirectory dir(options.out_dir);
   prepare_directory(dir.root(), options.force);
   write_file_atomically(dir.scenario(), scenario.to_toml());
-  Logger say(dir.log(), options.quiet);
+  Logger say(dir.log());
   RunRecord record;
   record.target_step = ckpt.meta.step + steps;
   record.branched_from = fs::absolute(options.checkpoint).string();

@@ -99,7 +99,8 @@ class Outputs {
   Outputs(Simulation& sim, const Scenario& scenario, const RunDirectory& dir, const RunRecord& record,
           const DriverOptions& options)
       : sim_(sim), scenario_(scenario), dir_(dir), record_(record),
-        tracer_(dir.tracer_csv(), sim.step_count()),
+        // A fresh start keeps no old rows at all; a resume keeps those up to its checkpoint.
+        tracer_(dir.tracer_csv(), options.fresh ? sim.step_count() - 1 : sim.step_count()),
         sample_every_(scenario.integer("output.sample_every")),
         checkpoint_every_(scenario.integer("output.checkpoint_every")),
         keep_(scenario.integer("output.keep_checkpoints")),
@@ -227,12 +228,12 @@ std::string hex_digest(std::uint64_t v) {
   return s.str();
 }
 
-Logger::Logger(const fs::path& path, bool quiet) : path_(path), quiet_(quiet) {}
+Logger::Logger(const fs::path& path) : path_(path) {}
 
 void Logger::operator()(const std::string& line) {
   std::ofstream log(path_, std::ios::app);
   log << line << "\n";
-  if (!quiet_) std::fprintf(stderr, "%s\n", line.c_str());
+  std::fprintf(stderr, "%s\n", line.c_str());
 }
 
 int drive_run(Simulation& sim, const Scenario& scenario, const RunDirectory& dir, const RunRecord& record,

@@ -18,14 +18,14 @@ struct DriverOptions {
   std::uint64_t events_offset = 0;   // resume: cut the event stream back to this
 };
 
+// Messages go to log.txt and stderr (--quiet only silences the progress line).
 class Logger {
  public:
-  Logger(const std::filesystem::path& path, bool quiet);
+  explicit Logger(const std::filesystem::path& path);
   void operator()(const std::string& line);
 
  private:
   std::filesystem::path path_;
-  bool quiet_;
 };
 
 // Returns the exit code: 0 when the target was reached, 1 when interrupted by a signal

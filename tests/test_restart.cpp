@@ -1,0 +1,337 @@
+// Run-directory promises through the real command line (ARCHITECTURE.md P1, P2, Replay):
+// split runs equal unbroken ones, output never changes the trajectory, replay rebuilds any
+// step exactly, audit finds divergence, and interrupted or killed runs resume exactly.
+#include <gtest/gtest.h>
+#include <signal.h>
+#include <sys/mount.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <sstream>
+#include <thread>
+
+#include "checkpoint/checkpoint.hpp"
+#include "engine/simulation.hpp"
+#include "replay/event_stream.hpp"
+#include "tools/src/scenario.hpp"
+#include "tools/src/scene_setup.hpp"
+
+namespace fs = std::filesystem;
+using namespace dragsim;
+
+namespace {
+
+const std::string kBinary = DRAGSIM_BINARY;
+const std::string kDemo = std::string(DRAGSIM_SOURCE_DIR) + "/scenarios/demo.toml";
+// The CI restart scene: ~800 grains, a D = 6 tracer, frictional, plate friction, a thin
+// skin so that list rebuilds fall inside short runs.
+const std::vector<std::string> kScene = {"box.lx=40", "box.ly=30", "tracer.diameter=6", "plate.mu=1e-3",
+                                         "run.skin=0.1", "output.checkpoint_every=500", "output.digest_every=100"};
+
+std::string sets(const std::vector<std::string>& extra = {}) {
+  std::string s;
+  for (const auto& o : kScene) s += " --set " + o;
+  for (const auto& o : extra) s += " --set " + o;
+  return s;
+}
+
+int sh(const std::string& command) {
+  const int status = std::system((command + " >/dev/null 2>&1").c_str());
+  return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+}
+
+std::string output_of(const std::string& command, int* code = nullptr) {
+  std::string text;
+  FILE* p = popen((command + " 2>&1").c_str(), "r");
+  char buf[4096];
+  while (std::size_t n = std::fread(buf, 1, sizeof buf, p)) text.append(buf, n);
+  const int status = pclose(p);
+  if (code) *code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  return text;
+}
+
+std::string slurp(const fs::path& p) {
+  std::ifstream in(p, std::ios::binary);
+  std::stringstream s;
+  s << in.rdbuf();
+  return s.str();
+}
+
+std::string digest_of(const fs::path& dir) {
+  std::ifstream in(dir / "summary.json");
+  return nlohmann::json::parse(in).at("state_digest").get<std::string>();
+}
+
+std::map<long, std::uint64_t> checkpoint_digests(const fs::path& dir) {
+  std::map<long, std::uint64_t> d;
+  for (const auto& e : fs::directory_iterator(dir / "checkpoints")) {
+    if (e.path().extension() != ".h5") continue;
+    const CheckpointMeta m = read_checkpoint_meta(e.path().string());
+    d[m.step] = m.state_digest;
+  }
+  return d;
+}
+
+// Events as comparable text (bitwise: doubles printed as hex floats).
+std::vector<std::string> events_of(const fs::path& dir) {
+  const StreamContents s = read_event_stream((dir / "events/events.dse").string());
+  EXPECT_EQ(s.tail, StreamTail::clean) << s.problem;
+  std::vector<std::string> out;
+  char buf[512];
+  for (const Event& e : s.events) {
+    if (auto b = std::get_if<ContactBegin>(&e)) std::snprintf(buf, sizeof buf, "B %ld %u %u", (long)b->step, b->first, b->second);
+    else if (auto c = std::get_if<ContactEnd>(&e)) std::snprintf(buf, sizeof buf, "E %ld %u %u", (long)c->step, c->first, c->second);
+    else if (auto t = std::get_if<TracerSampleEvent>(&e))
+      std::snprintf(buf, sizeof buf, "T %ld %a %a %a %a", (long)t->step, t->x, t->vx, t->fx_contact, t->omega);
+    else if (auto d = std::get_if<DigestEvent>(&e)) std::snprintf(buf, sizeof buf, "D %ld %llx", (long)d->step, (unsigned long long)d->digest);
+    else std::snprintf(buf, sizeof buf, "F %ld", (long)std::get<ForceChainFrame>(e).step);
+    out.push_back(buf);
+  }
+  return out;
+}
+
+class Restart : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    root_ = fs::temp_directory_path() / ("dragsim_restart_" + std::to_string(getpid()));
+    fs::remove_all(root_);
+    fs::create_directories(root_);
+    ASSERT_EQ(sh(kBinary + " run " + kDemo + " --out " + (root_ / "whole").string() + " --quiet --steps 1500" + sets()), 0);
+  }
+  static void TearDownTestSuite() { fs::remove_all(root_); }
+  static fs::path whole() { return root_ / "whole"; }
+  static fs::path root_;
+};
+fs::path Restart::root_;
+
+// The split points the promise names, found on the same scene with the engine itself.
+struct SplitPoints { long rebuild = -1, quiet = -1, creation = -1, breaking = -1; };
+SplitPoints find_split_points() {
+  Scenario s = Scenario::from_file(kDemo);
+  for (const auto& o : kScene) s.apply_override(o);
+  SceneSetup setup = build_scene(s, "");
+  Simulation sim(s.model(), std::move(setup.bodies), setup.has_tracer, 1);
+  SplitPoints p;
+  long rebuilds = sim.contacts().rebuild_count(), touching = sim.touching_pairs();
+  for (long k = 1; k < 1400; ++k) {
+    sim.step();
+    const long r = sim.contacts().rebuild_count(), t = sim.touching_pairs();
+    if (k > 100 && k % 500 != 0) {  // not on a checkpoint step, so the split really adds one
+      if (p.rebuild < 0 && r > rebuilds) p.rebuild = k;
+      if (p.quiet < 0 && r == rebuilds && p.rebuild > 0 && k > p.rebuild + 3) p.quiet = k;
+      if (p.creation < 0 && t > touching) p.creation = k;
+      if (p.breaking < 0 && t < touching) p.breaking = k;
+    }
+    rebuilds = r;
+    touching = t;
+  }
+  return p;
+}
+
+}  // namespace
+
+// P1 through the CLI: `run --steps k` then `resume --steps N` equals `run --steps N`: the
+// final digest, every checkpoint digest they share, tracer.csv byte for byte, and the event
+// sequence, at a rebuild step, between rebuilds, at a contact creation and a contact break.
+TEST_F(Restart, SplitRunEqualsUnbrokenRunAtFourKindsOfStep) {
+  const SplitPoints p = find_split_points();
+  ASSERT_GT(p.rebuild, 0);
+  ASSERT_GT(p.quiet, 0);
+  ASSERT_GT(p.creation, 0);
+  ASSERT_GT(p.breaking, 0);
+  const auto whole_ckpts = checkpoint_digests(whole());
+  const auto whole_events = events_of(whole());
+  const std::string whole_tracer = slurp(whole() / "tracer.csv");
+  for (long k : {p.rebuild, p.quiet, p.creation, p.breaking}) {
+    const fs::path dir = root_ / ("split_" + std::to_string(k));
+    ASSERT_EQ(sh(kBinary + " run " + kDemo + " --out " + dir.string() + " --quiet --steps " + std::to_string(k) + sets()), 0);
+    ASSERT_EQ(sh(kBinary + " resume " + dir.string() + " --quiet --steps 1500 --threads 2"), 0);
+    EXPECT_EQ(digest_of(dir), digest_of(whole())) << "split at " << k;
+    for (const auto& [step, d] : checkpoint_digests(dir))
+      if (whole_ckpts.count(step)) EXPECT_EQ(d, whole_ckpts.at(step)) << "checkpoint " << step << ", split at " << k;
+    EXPECT_EQ(checkpoint_digests(dir).count(k), 1u) << "the split leaves its own checkpoint";
+    EXPECT_EQ(slurp(dir / "tracer.csv"), whole_tracer) << "split at " << k;
+    EXPECT_EQ(events_of(dir), whole_events) << "split at " << k;
+  }
+}
+
+// P2: writing events and checkpoints (or not, or more often) never changes the trajectory.
+TEST_F(Restart, OutputNeverChangesTheTrajectory) {
+  const fs::path quiet = root_ / "no_output";
+  ASSERT_EQ(sh(kBinary + " run " + kDemo + " --out " + quiet.string() + " --quiet --steps 1500" +
+               sets({"output.events=false", "output.checkpoint_every=100000"})),
+            0);
+  EXPECT_EQ(digest_of(quiet), digest_of(whole()));
+  const fs::path busy = root_ / "busy_output";
+  ASSERT_EQ(sh(kBinary + " run " + kDemo + " --out " + busy.string() + " --quiet --steps 1500" +
+               sets({"output.checkpoint_every=37", "output.force_chain_every=50", "output.digest_every=1"})),
+            0);
+  EXPECT_EQ(digest_of(busy), digest_of(whole()));
+}
+
+// Replay: the state rebuilt at any step equals the live state there (the live run logged
+// its digest at every step in the busy-output run).
+TEST_F(Restart, ReplayRebuildsTheLiveStateBitwise) {
+  const fs::path live = root_ / "every_digest";
+  ASSERT_EQ(sh(kBinary + " run " + kDemo + " --out " + live.string() + " --quiet --steps 1500" +
+               sets({"output.digest_every=1"})),
+            0);
+  std::map<long, std::uint64_t> logged;
+  for (const Event& e : read_event_stream((live / "events/events.dse").string()).events)
+    if (auto d = std::get_if<DigestEvent>(&e)) logged[d->step] = d->digest;
+  for (long k : {0L, 1L, 499L, 500L, 777L, 1499L}) {
+    const fs::path out = root_ / ("replay_" + std::to_string(k) + ".h5");
+    ASSERT_EQ(sh(kBinary + " replay " + live.string() + " --step " + std::to_string(k) + " --out " + out.string()), 0);
+    const Checkpoint c = read_checkpoint(out.string());
+    EXPECT_EQ(c.meta.step, k);
+    EXPECT_EQ(c.meta.state_digest, logged.at(k)) << "step " << k;
+  }
+}
+
+// Audit: a clean run passes. A checkpoint whose stored scenario was altered (eta_n moved
+// in the 7th digit, state and digest untouched) re-runs differently: the first logged
+// digest after it is named, with its interval. A checkpoint altered consistently (one
+// velocity nudged by an ulp, digest updated) is caught at the end of the interval before
+// it. A checkpoint from another build is named as such.
+TEST_F(Restart, AuditPassesCleanRunsAndNamesTheFirstDivergingStep) {
+  int code = -1;
+  const std::string ok = output_of(kBinary + " audit " + whole().string(), &code);
+  EXPECT_EQ(code, 0) << ok;
+  EXPECT_NE(ok.find("OK"), std::string::npos);
+
+  const fs::path tampered = root_ / "tampered";
+  fs::copy(whole(), tampered, fs::copy_options::recursive);
+  const fs::path first = tampered / "checkpoints/step_000000000000.h5";
+  const Checkpoint original = read_checkpoint(first.string());
+  Checkpoint c = original;
+  const auto at = c.meta.scenario_toml.find("eta_n = 0.75");
+  ASSERT_NE(at, std::string::npos);
+  c.meta.scenario_toml.replace(at, 12, "eta_n = 0.7500001");
+  write_checkpoint(first.string(), c.state, c.meta);
+  std::string bad = output_of(kBinary + " audit " + tampered.string(), &code);
+  EXPECT_EQ(code, 1) << bad;
+  EXPECT_NE(bad.find("DIVERGED at step 100 in interval [0, 500]"), std::string::npos) << bad;
+  write_checkpoint(first.string(), original.state, original.meta);
+
+  const fs::path victim = tampered / "checkpoints/step_000000000500.h5";
+  c = read_checkpoint(victim.string());
+  c.state.bodies.vx[7] = std::nextafter(c.state.bodies.vx[7], 1.0);
+  Scenario s;
+  s.apply_text(c.meta.scenario_toml, "stored");
+  c.meta.state_digest = Simulation::restore(s.model(), c.state, c.meta.has_tracer).state_digest();
+  write_checkpoint(victim.string(), c.state, c.meta);
+  bad = output_of(kBinary + " audit " + tampered.string(), &code);
+  EXPECT_EQ(code, 1) << bad;
+  EXPECT_NE(bad.find("DIVERGED at step 500"), std::string::npos) << bad;
+
+  c.meta.fingerprint = "dragsim-ckpt v1; big-endian; some other compiler";
+  write_checkpoint(victim.string(), c.state, c.meta);
+  const std::string foreign = output_of(kBinary + " audit " + tampered.string(), &code);
+  EXPECT_EQ(code, 2) << foreign;
+  EXPECT_NE(foreign.find("cannot replay it bitwise"), std::string::npos) << foreign;
+}
+
+// A damaged newest checkpoint is named and skipped; resume continues from the previous
+// one and still reaches the unbroken run's digest.
+TEST_F(Restart, ResumeSkipsADamagedCheckpoint) {
+  const fs::path dir = root_ / "damaged";
+  ASSERT_EQ(sh(kBinary + " run " + kDemo + " --out " + dir.string() + " --quiet --steps 1200" + sets()), 0);
+  {
+    std::fstream f(dir / "checkpoints/step_000000001200.h5", std::ios::in | std::ios::out | std::ios::binary);
+    f.seekp(4000);
+    f.put('\x5a');
+  }
+  int code = -1;
+  const std::string inspect = output_of(kBinary + " inspect " + (dir / "checkpoints/step_000000001200.h5").string(), &code);
+  EXPECT_EQ(code, 2) << inspect;
+  const std::string out = output_of(kBinary + " resume " + dir.string() + " --steps 1500", &code);
+  EXPECT_EQ(code, 0) << out;
+  EXPECT_NE(out.find("skipping a damaged checkpoint"), std::string::npos) << out;
+  EXPECT_NE(out.find("step 1000"), std::string::npos) << out;
+  EXPECT_EQ(digest_of(dir), digest_of(whole()));
+  EXPECT_EQ(events_of(dir), events_of(whole()));
+}
+
+// Finished runs and empty runs: resume on a finished run exits 0 and says so; with no
+// checkpoint at all it starts again from step 0 and says so.
+TEST_F(Restart, ResumeOnFinishedRunAndWithoutCheckpoints) {
+  int code = -1;
+  const fs::path dir = root_ / "finished";
+  fs::copy(whole(), dir, fs::copy_options::recursive);
+  std::string out = output_of(kBinary + " resume " + dir.string(), &code);
+  EXPECT_EQ(code, 0);
+  EXPECT_NE(out.find("already finished"), std::string::npos) << out;
+  fs::remove_all(dir / "checkpoints");
+  out = output_of(kBinary + " resume " + dir.string() + " --quiet", &code);
+  EXPECT_EQ(code, 0) << out;
+  EXPECT_NE(out.find("starting again from step 0"), std::string::npos) << out;
+  EXPECT_EQ(digest_of(dir), digest_of(whole()));
+  EXPECT_EQ(slurp(dir / "tracer.csv"), slurp(whole() / "tracer.csv"));
+  EXPECT_EQ(events_of(dir), events_of(whole()));
+}
+
+// SIGINT finishes the step, writes a checkpoint and exits with a message; SIGKILL at
+// random moments loses at most what followed the last checkpoint. Either way resume
+// reaches the unbroken run's digest.
+TEST_F(Restart, InterruptedAndKilledRunsResumeExactly) {
+  const fs::path ref = root_ / "long_whole";
+  const std::string longer = " --steps 30000";
+  ASSERT_EQ(sh(kBinary + " run " + kDemo + " --out " + ref.string() + " --quiet" + longer + sets()), 0);
+  for (int signal_number : {SIGINT, SIGKILL, SIGKILL}) {
+    const fs::path dir = root_ / ("signal_" + std::to_string(signal_number) + "_" + std::to_string(std::rand() % 1000));
+    const pid_t pid = fork();
+    if (pid == 0) {
+      const std::string args = kBinary + " run " + kDemo + " --out " + dir.string() + " --quiet" + longer + sets();
+      execl("/bin/sh", "sh", "-c", ("exec " + args + " >/dev/null 2>&1").c_str(), nullptr);
+      _exit(127);
+    }
+    // Wait until the run is stepping (its first periodic checkpoint exists), then strike.
+    for (int k = 0; k < 400 && !fs::exists(dir / "checkpoints/step_000000000500.h5"); ++k)
+      std::this_thread::sleep_for(std::chrono::milliseconds(25));
+    std::this_thread::sleep_for(std::chrono::milliseconds(50 + std::rand() % 400));
+    kill(pid, signal_number);
+    int status = 0;
+    waitpid(pid, &status, 0);
+    if (signal_number == SIGINT) {
+      ASSERT_TRUE(WIFEXITED(status));
+      EXPECT_EQ(WEXITSTATUS(status), 1);
+      EXPECT_NE(slurp(dir / "log.txt").find("interrupted by signal 2"), std::string::npos);
+    } else {
+      ASSERT_TRUE(WIFSIGNALED(status)) << "the run ended before the kill; make it longer";
+    }
+    int code = -1;
+    const std::string out = output_of(kBinary + " resume " + dir.string() + " --quiet", &code);
+    ASSERT_EQ(code, 0) << out;
+    EXPECT_EQ(digest_of(dir), digest_of(ref)) << "signal " << signal_number;
+    EXPECT_EQ(slurp(dir / "tracer.csv"), slurp(ref / "tracer.csv")) << "signal " << signal_number;
+    EXPECT_EQ(events_of(dir), events_of(ref)) << "signal " << signal_number;
+  }
+}
+
+// A full disk ends the run with a message that names the problem (exit 1), and the last
+// good checkpoint stays readable. Needs a small tmpfs (root); skipped with a notice if not.
+TEST_F(Restart, FullDiskFailsCleanlyAndKeepsTheLastCheckpoint) {
+  const fs::path mnt = root_ / "tiny_disk";
+  fs::create_directories(mnt);
+  if (mount("tmpfs", mnt.c_str(), "tmpfs", 0, "size=400k") != 0)
+    GTEST_SKIP() << "cannot mount a small tmpfs here (needs root): full-disk test skipped";
+  int code = -1;
+  const std::string out = output_of(kBinary + " run " + kDemo + " --out " + (mnt / "run").string() +
+                                        " --quiet --steps 1500" + sets({"output.checkpoint_every=100"}),
+                                    &code);
+  EXPECT_EQ(code, 1) << out;
+  EXPECT_NE(out.find("No space left on device"), std::string::npos) << out;
+  int readable = 0;
+  for (const auto& e : fs::directory_iterator(mnt / "run/checkpoints")) {
+    EXPECT_EQ(e.path().extension(), ".h5") << "no temporary file may be left: " << e.path();
+    read_checkpoint(e.path().string());  // throws if damaged
+    ++readable;
+  }
+  EXPECT_GT(readable, 0);
+  umount(mnt.c_str());
+}
