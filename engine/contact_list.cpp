@@ -147,20 +147,4 @@ void ContactList::rebuild(const Bodies& bodies, const Model& model, bool has_tra
   ++rebuilds_;
 }
 
-bool ContactList::needs_rebuild(const Bodies& bodies, const Model& model, int threads) const {
-  if (x_at_build_.size() != bodies.size()) return true;
-  const double limit = 0.25 * model.skin * model.skin;  // (skin / 2)^2
-  const long n = static_cast<long>(bodies.size());
-  bool moved = false;
-#pragma omp parallel for num_threads(threads) schedule(static) reduction(|| : moved)
-  for (long b = 0; b < n; ++b) {
-    const double dx = (bodies.x[b] - x_at_build_[b]) +
-                      model.box_x * (bodies.image_x[b] - image_x_at_build_[b]);
-    const double dy = (bodies.y[b] - y_at_build_[b]) +
-                      model.box_y * (bodies.image_y[b] - image_y_at_build_[b]);
-    moved = moved || (dx * dx + dy * dy > limit);
-  }
-  return moved;
-}
-
 }  // namespace dragsim

@@ -27,8 +27,11 @@ class ContactList {
 
   // Rebuild from scratch, carrying each surviving pair's tangential spring over.
   void rebuild(const Bodies& bodies, const Model& model, bool has_tracer);
-  // True once some body has moved more than half the skin since the last rebuild.
-  bool needs_rebuild(const Bodies& bodies, const Model& model, int threads) const;
+  // Positions at the last rebuild: a rebuild is due once a body has moved half the skin.
+  const std::vector<double>& reference_x() const { return x_at_build_; }
+  const std::vector<double>& reference_y() const { return y_at_build_; }
+  const std::vector<std::int32_t>& reference_image_x() const { return image_x_at_build_; }
+  const std::vector<std::int32_t>& reference_image_y() const { return image_y_at_build_; }
 
   std::size_t size() const { return first.size(); }
   long rebuild_count() const { return rebuilds_; }

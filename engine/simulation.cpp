@@ -224,6 +224,10 @@ inline WallForce wall_contact(double overlap, double normal_velocity, double sli
 
 }  // namespace
 
+namespace {
+constexpr double kSign[2] = {1.0, -1.0};
+}  // namespace
+
 void Simulation::evaluate_forces() {
   const bool friction = model_.frictional_grains();
   if (friction)
@@ -243,13 +247,10 @@ void Simulation::evaluate_forces() {
     double fx = 0.0, fy = 0.0, ft_sum = 0.0;
     for (std::uint32_t e = offsets[i]; e < offsets[i + 1]; ++e) {
       const std::uint32_t k = incident[e] >> 1;
-      if (incident[e] & 1u) {  // this body is the pair's second: Newton's third law
-        fx -= pair_fx_[k];
-        fy -= pair_fy_[k];
-      } else {
-        fx += pair_fx_[k];
-        fy += pair_fy_[k];
-      }
+      // The pair's second body feels -f (Newton's third law); x + (-f) is exactly x - f.
+      const double sign = kSign[incident[e] & 1u];
+      fx += sign * pair_fx_[k];
+      fy += sign * pair_fy_[k];
       if (friction) ft_sum += pair_ft_[k];  // both bodies feel torque -R f_t
     }
     double torque = friction ? -b.radius[i] * ft_sum : 0.0;
@@ -299,45 +300,75 @@ void Simulation::evaluate_forces() {
   }
 }
 
+namespace {
+
+// One half-kick of body i over h: rolling resistance exactly, then the translational kick
+// with MODEL.md's plate-friction rule. Returns the plate's x-force on the body.
 template <bool PlateFriction>
-void Simulation::half_kick(bool record_plate) {
+inline double kick_body(Bodies& b, long i, double h, double plate_dv, const double* spin_decay,
+                        const double* spin_gain) {
+  b.omega[i] = b.omega[i] * spin_decay[i] + b.torque[i] * spin_gain[i];
+  // A prescribed velocity has inv_mass 0: the kick adds exactly 0 and plate friction skips it.
+  double vx = b.vx[i] + h * b.fx[i] * b.inv_mass[i];
+  double vy = b.vy[i] + h * b.fy[i] * b.inv_mass[i];
+  double plate_x = 0.0;
+  if (PlateFriction && b.inv_mass[i] != 0.0) {
+    // Remove min(mu g h, |v_pred|) along v_pred: never reverses a velocity, and holds a
+    // body at rest under small forces (static friction).
+    const double speed = std::sqrt(vx * vx + vy * vy);
+    const double pred_x = vx;
+    if (speed <= plate_dv) {
+      vx = 0.0;
+      vy = 0.0;
+    } else {
+      const double scale = plate_dv / speed;
+      vx -= scale * vx;
+      vy -= scale * vy;
+    }
+    plate_x = b.mass[i] * (vx - pred_x) / h;
+  }
+  b.vx[i] = vx;
+  b.vy[i] = vy;
+  return plate_x;
+}
+
+}  // namespace
+
+template <bool PlateFriction>
+void Simulation::half_kick() {
   Bodies& b = bodies_;
   const long n = static_cast<long>(b.size());
   const double h = 0.5 * model_.dt;
   const double plate_dv = model_.plate_friction * model_.gravity * h;  // mu g h
+  const double* decay = spin_decay_.data();
+  const double* gain = spin_gain_.data();
 #pragma omp parallel for num_threads(threads_) schedule(static)
   for (long i = 0; i < n; ++i) {
-    b.omega[i] = b.omega[i] * spin_decay_[i] + b.torque[i] * spin_gain_[i];
-    if (b.inv_mass[i] == 0.0) continue;  // prescribed velocity
-    double vx = b.vx[i] + h * b.fx[i] * b.inv_mass[i];
-    double vy = b.vy[i] + h * b.fy[i] * b.inv_mass[i];
-    if (PlateFriction) {
-      // MODEL.md half-kick rule: remove min(mu g h, |v_pred|) along v_pred. Never reverses
-      // a velocity, and holds a body at rest under small forces (static friction).
-      const double speed = std::sqrt(vx * vx + vy * vy);
-      const double pred_x = vx;
-      if (speed <= plate_dv) {
-        vx = 0.0;
-        vy = 0.0;
-      } else {
-        const double scale = plate_dv / speed;
-        vx -= scale * vx;
-        vy -= scale * vy;
-      }
-      if (record_plate) plate_fx_[i] = b.mass[i] * (vx - pred_x) / h;
-    }
-    b.vx[i] = vx;
-    b.vy[i] = vy;
+    const double plate_x = kick_body<PlateFriction>(b, i, h, plate_dv, decay, gain);
+    if (PlateFriction) plate_fx_[i] = plate_x;
   }
 }
 
-void Simulation::drift() {
+// The first half-kick fused with the drift and the Verlet-skin check, in one pass over the
+// bodies. Returns true when some body has moved more than half the skin since the last
+// list rebuild (max is exact in any order, so this never depends on threads).
+template <bool PlateFriction>
+bool Simulation::kick_drift() {
   Bodies& b = bodies_;
   const long n = static_cast<long>(b.size());
-  const double dt = model_.dt, lx = model_.box_x, ly = model_.box_y;
+  const double h = 0.5 * model_.dt, dt = model_.dt, lx = model_.box_x, ly = model_.box_y;
+  const double plate_dv = model_.plate_friction * model_.gravity * h;
   const bool periodic_y = model_.y_boundary == YBoundary::periodic;
-#pragma omp parallel for num_threads(threads_) schedule(static)
+  const double* decay = spin_decay_.data();
+  const double* gain = spin_gain_.data();
+  const double* x0 = contacts_.reference_x().data();
+  const double* y0 = contacts_.reference_y().data();
+  const std::int32_t* ix0 = contacts_.reference_image_x().data();
+  const std::int32_t* iy0 = contacts_.reference_image_y().data();
+  double worst = 0.0;
+#pragma omp parallel for num_threads(threads_) schedule(static) reduction(max : worst)
   for (long i = 0; i < n; ++i) {
+    kick_body<PlateFriction>(b, i, h, plate_dv, decay, gain);
     double x = b.x[i] + dt * b.vx[i];
     if (x >= lx) { x -= lx; ++b.image_x[i]; }
     else if (x < 0.0) { x += lx; --b.image_x[i]; }
@@ -348,16 +379,19 @@ void Simulation::drift() {
       else if (y < 0.0) { y += ly; --b.image_y[i]; }
     }
     b.y[i] = y;
+    const double dx = (x - x0[i]) + lx * (b.image_x[i] - ix0[i]);
+    const double dy = (y - y0[i]) + ly * (b.image_y[i] - iy0[i]);
+    worst = std::max(worst, dx * dx + dy * dy);
   }
+  return worst > 0.25 * model_.skin * model_.skin;  // (skin / 2)^2
 }
 
 void Simulation::step() {
   const bool plate = model_.has_plate_friction();
-  if (plate) half_kick<true>(false); else half_kick<false>(false);
-  drift();
-  if (contacts_.needs_rebuild(bodies_, model_, threads_)) contacts_.rebuild(bodies_, model_, has_tracer_);
+  const bool moved = plate ? kick_drift<true>() : kick_drift<false>();
+  if (moved) contacts_.rebuild(bodies_, model_, has_tracer_);
   evaluate_forces();
-  if (plate) half_kick<true>(true); else half_kick<false>(true);
+  if (plate) half_kick<true>(); else half_kick<false>();
   ++step_;
 }
 

@@ -99,8 +99,8 @@ class Simulation {
   template <bool Friction> void evaluate_pair_forces();
   void restore_touching_flags();
   void evaluate_forces();
-  template <bool PlateFriction> void half_kick(bool record_plate);
-  void drift();
+  template <bool PlateFriction> void half_kick();
+  template <bool PlateFriction> bool kick_drift();
 
   Model model_;
   Bodies bodies_;
