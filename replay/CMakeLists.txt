@@ -16,6 +16,8 @@ add_library(dragsim_replay STATIC event_stream.cpp ${EVENTS_CAPNP_SRCS})
 target_include_directories(dragsim_replay PUBLIC ${CMAKE_SOURCE_DIR} ${CMAKE_BINARY_DIR})
 target_link_libraries(dragsim_replay PUBLIC CapnProto::capnp dragsim_zstd)
 
+# CC=clang-14 CXX=clang++-14 cmake -B build-fuzz -DDRAGSIM_FUZZ=ON -DBUILD_TESTING=OFF, then
+# build-fuzz/replay/fuzz_event_stream -max_total_time=60 CORPUS_DIR
 option(DRAGSIM_FUZZ "Build the libFuzzer harness for the event-stream reader (clang only)" OFF)
 if(DRAGSIM_FUZZ)
   if(NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")

@@ -83,6 +83,7 @@ std::string magic_frame() {
 }
 
 std::string errno_text(int err) { return std::strerror(err); }
+std::string bytes_text(std::size_t n) { return std::to_string(n) + (n == 1 ? " byte" : " bytes"); }
 
 // ---- encoding ---------------------------------------------------------------------------
 
@@ -233,9 +234,14 @@ enum class FrameStatus { ok, truncated, corrupt };
 struct FrameResult {
   FrameStatus status = FrameStatus::ok;
   std::size_t end = 0;                 // offset after the frame (when ok)
-  std::vector<capnp::word> content;    // decompressed, word-aligned for capnp
+  std::vector<std::uint64_t> content;  // decompressed; 8-byte aligned, as capnp needs
   std::string problem;
 };
+
+// capnp::word is a wrapper of one uint64 (and not copyable, so no vector<word>).
+kj::ArrayPtr<const capnp::word> as_words(const std::vector<std::uint64_t>& v) {
+  return kj::arrayPtr(reinterpret_cast<const capnp::word*>(v.data()), v.size());
+}
 
 std::uint32_t read_le32(const unsigned char* p) {
   return std::uint32_t(p[0]) | std::uint32_t(p[1]) << 8 | std::uint32_t(p[2]) << 16 | std::uint32_t(p[3]) << 24;
@@ -299,11 +305,11 @@ FrameResult decode_frame(ZSTD_DCtx* dctx, const std::vector<unsigned char>& data
                                               std::to_string(avail) + " bytes present)");
     BlockWalk w = walk_blocks(p, avail, header, (p[4] >> 2) & 1);
     return fail(FrameStatus::truncated, "truncated: the last frame starts" + at + " and needs at least " +
-                                            std::to_string(w.extent > avail ? w.extent - avail : 1) + " more bytes");
+                                            bytes_text(w.extent > avail ? w.extent - avail : 1) + " more");
   }
   if (extent > avail)  // zstd should not report this, but never trust a length blindly
     return fail(FrameStatus::truncated, "truncated: the last frame starts" + at + " and needs " +
-                                            std::to_string(extent - avail) + " more bytes");
+                                            bytes_text(extent - avail) + " more");
   if (avail < 5 || read_le32(p) != ZSTD_MAGICNUMBER)
     return fail(FrameStatus::corrupt, "corrupt frame" + at + ": not a zstd data frame");
   // Frame header descriptor, bit 2: content checksum. Without it damage could go unnoticed.
@@ -311,7 +317,7 @@ FrameResult decode_frame(ZSTD_DCtx* dctx, const std::vector<unsigned char>& data
   const unsigned long long size = ZSTD_getFrameContentSize(p, extent);
   if (size == ZSTD_CONTENTSIZE_ERROR || size == ZSTD_CONTENTSIZE_UNKNOWN)
     return fail(FrameStatus::corrupt, "corrupt frame" + at + ": no valid content size");
-  if (size % sizeof(capnp::word) != 0)
+  if (size % 8 != 0)
     return fail(FrameStatus::corrupt, "corrupt frame" + at + ": content size " + std::to_string(size) +
                                           " is not a whole number of capnp words");
   // A damaged size field must not make us allocate without bound: each block holds at most
@@ -321,7 +327,7 @@ FrameResult decode_frame(ZSTD_DCtx* dctx, const std::vector<unsigned char>& data
     return fail(FrameStatus::corrupt, "corrupt frame" + at + ": content size " + std::to_string(size) +
                                           " exceeds what its " + std::to_string(w.blocks) + " blocks can hold");
   try {
-    r.content.resize(static_cast<std::size_t>(size / sizeof(capnp::word)));
+    r.content.resize(static_cast<std::size_t>(size / 8));
   } catch (const std::bad_alloc&) {
     return fail(FrameStatus::corrupt, "corrupt frame" + at + ": content size " + std::to_string(size) + " is too large");
   }
@@ -432,6 +438,8 @@ EventWriter::~EventWriter() {
   } catch (const std::exception& e) {
     // A destructor cannot report by throwing; losing events silently would be worse.
     std::fprintf(stderr, "dragsim: event stream: %zu events lost: %s\n", impl_->pending_events, e.what());
+  } catch (...) {
+    std::fprintf(stderr, "dragsim: event stream: %zu events lost\n", impl_->pending_events);
   }
   delete impl_;
 }
@@ -506,7 +514,7 @@ StreamContents read_event_stream(const std::string& path) {
   std::size_t headers = 0;
   std::string fingerprint;
   std::string problem = for_each_message(
-      kj::ArrayPtr<const capnp::word>(header.content.data(), header.content.size()),
+      as_words(header.content),
       [&](capnp::MessageReader& m) -> std::string {
         auto h = m.getRoot<wire::Header>();
         if (h.getFormatVersion() != kFormatVersion)
@@ -530,7 +538,7 @@ StreamContents read_event_stream(const std::string& path) {
       return stop(frame.status == FrameStatus::truncated ? StreamTail::truncated : StreamTail::corrupt, frame.problem);
     std::vector<Event> events;
     problem = for_each_message(
-        kj::ArrayPtr<const capnp::word>(frame.content.data(), frame.content.size()),
+        as_words(frame.content),
         [&](capnp::MessageReader& m) -> std::string {
           std::optional<Event> e = decode_event(m.getRoot<wire::Event>());
           if (!e) return "unknown event kind";
