@@ -98,7 +98,7 @@ class Outputs {
  public:
   Outputs(Simulation& sim, const Scenario& scenario, const RunDirectory& dir, const RunRecord& record,
           const DriverOptions& options)
-      : sim_(sim), scenario_(scenario), dir_(dir), record_(record),
+      : sim_(sim), dir_(dir), record_(record),
         // A fresh start keeps no old rows at all; a resume keeps those up to its checkpoint.
         tracer_(dir.tracer_csv(), options.fresh ? sim.step_count() - 1 : sim.step_count()),
         sample_every_(scenario.integer("output.sample_every")),
@@ -206,7 +206,6 @@ class Outputs {
 
  private:
   Simulation& sim_;
-  const Scenario& scenario_;
   const RunDirectory& dir_;
   const RunRecord& record_;
   TracerLog tracer_;
