@@ -37,7 +37,7 @@ string(REGEX REPLACE " +" " " _ckpt_flags "${_ckpt_flags}")
 
 set(DRAGSIM_HDF5_PLUGIN_DIR "${CMAKE_BINARY_DIR}/hdf5_plugins")
 
-add_library(dragsim_checkpoint STATIC checkpoint.cpp zstd_filter.c)
+add_library(dragsim_checkpoint STATIC checkpoint.cpp envelope.cpp zstd_filter.c)
 target_include_directories(dragsim_checkpoint PUBLIC ${CMAKE_SOURCE_DIR})
 target_include_directories(dragsim_checkpoint SYSTEM PUBLIC ${HDF5_INCLUDE_DIRS})
 target_compile_definitions(dragsim_checkpoint PRIVATE DRAGSIM_CXX_FLAGS="${_ckpt_flags}"

@@ -29,17 +29,15 @@
 // Every 1-D dataset is stored little-endian; non-empty ones are chunked (at most 65536
 // elements a chunk) with shuffle + zstd (filter 32015, level 3); empty ones are contiguous
 // with zero length. Object timestamps are off, so one state gives one sequence of bytes.
+//
+// Writing: libhdf5 builds the file in memory (core driver); envelope.cpp fills the header
+// and writes path.tmp, fsyncs it, renames it over path and fsyncs the folder. Reading:
+// envelope.cpp checks magic, version, length and both checksums; only then does libhdf5
+// open the file, and every length is checked against /bodies/x before it is used.
 #include "checkpoint/checkpoint.hpp"
 
-#include <fcntl.h>
 #include <hdf5.h>
-#include <sys/stat.h>
-#include <unistd.h>
 
-#include <array>
-#include <cerrno>
-#include <cstring>
-#include <filesystem>
 #include <mutex>
 #include <new>
 #include <vector>
@@ -47,207 +45,26 @@
 #include "checkpoint/zstd_filter.h"
 
 namespace dragsim {
+
+// The bytes around the HDF5 part: header, checksums and the crash-safe commit
+// (envelope.cpp). Internal to this library, so declared here rather than in a header.
+namespace envelope {
+constexpr std::size_t kUserBlock = 512;  // seal() checks that the HDF5 superblock follows it
+void seal(std::vector<unsigned char>& image);  // fills bytes [0, 512): magic, length, checksums
+// Writes path.tmp, fsyncs, renames over path, fsyncs the folder; removes path.tmp on failure.
+std::uint64_t write_durably(const std::string& path, const std::vector<unsigned char>& image);
+void verify(const std::string& path);  // throws CheckpointError on any mismatch
+}  // namespace envelope
+
 namespace {
 
-constexpr char kMagic[16] = "DRAGSIM-CKPT";  // 12 letters, then NUL padding to 16
-constexpr std::size_t kMagicLength = 13;     // the letters and the first NUL
+using envelope::kUserBlock;
+
 constexpr std::uint32_t kFormatVersion = 1;
-constexpr std::size_t kUserBlock = 512;
-constexpr std::size_t kChecksumOffset = 32, kHeaderChecksumOffset = 40;
 constexpr hsize_t kChunkElements = 65536;
 constexpr unsigned kZstdLevel = DRAGSIM_ZSTD_DEFAULT_LEVEL;
 constexpr hsize_t kMaxElements = hsize_t{1} << 31;      // far above any real scene
 constexpr std::size_t kMaxStringBytes = std::size_t{1} << 26;
-
-// ---- XXH64 (Yann Collet's xxHash, 64-bit), streaming; libzstd does not export its copy.
-class Xxh64 {
- public:
-  void update(const unsigned char* p, std::size_t n) {
-    total_ += n;
-    if (fill_ + n < 32) {
-      std::memcpy(buffer_ + fill_, p, n);
-      fill_ += n;
-      return;
-    }
-    if (fill_ > 0) {
-      const std::size_t take = 32 - fill_;
-      std::memcpy(buffer_ + fill_, p, take);
-      consume_stripe(buffer_);
-      p += take;
-      n -= take;
-      fill_ = 0;
-    }
-    for (; n >= 32; p += 32, n -= 32) consume_stripe(p);
-    std::memcpy(buffer_, p, n);
-    fill_ = n;
-  }
-
-  std::uint64_t digest() const {
-    std::uint64_t h;
-    if (total_ >= 32) {
-      h = rotl(v_[0], 1) + rotl(v_[1], 7) + rotl(v_[2], 12) + rotl(v_[3], 18);
-      for (std::uint64_t v : v_) h = (h ^ round(0, v)) * P1 + P4;
-    } else {
-      h = P5;  // seed 0
-    }
-    h += total_;
-    const unsigned char* p = buffer_;
-    std::size_t n = fill_;
-    for (; n >= 8; p += 8, n -= 8) h = rotl(h ^ round(0, load64(p)), 27) * P1 + P4;
-    if (n >= 4) {
-      h = rotl(h ^ (std::uint64_t{load32(p)} * P1), 23) * P2 + P3;
-      p += 4;
-      n -= 4;
-    }
-    for (; n > 0; ++p, --n) h = rotl(h ^ (*p * P5), 11) * P1;
-    h ^= h >> 33;
-    h *= P2;
-    h ^= h >> 29;
-    h *= P3;
-    h ^= h >> 32;
-    return h;
-  }
-
- private:
-  static constexpr std::uint64_t P1 = 11400714785074694791ULL, P2 = 14029467366897019727ULL,
-                                 P3 = 1609587929392839161ULL, P4 = 9650029242287828579ULL,
-                                 P5 = 2870177450012600261ULL;
-  static std::uint64_t rotl(std::uint64_t x, int r) { return (x << r) | (x >> (64 - r)); }
-  static std::uint64_t round(std::uint64_t acc, std::uint64_t in) { return rotl(acc + in * P2, 31) * P1; }
-  static std::uint32_t load32(const unsigned char* p) {
-    return std::uint32_t{p[0]} | std::uint32_t{p[1]} << 8 | std::uint32_t{p[2]} << 16 | std::uint32_t{p[3]} << 24;
-  }
-  static std::uint64_t load64(const unsigned char* p) { return load32(p) | std::uint64_t{load32(p + 4)} << 32; }
-  void consume_stripe(const unsigned char* p) {
-    for (int k = 0; k < 4; ++k) v_[k] = round(v_[k], load64(p + 8 * k));
-  }
-
-  std::uint64_t v_[4] = {P1 + P2, P2, 0, 0 - P1};
-  unsigned char buffer_[32] = {};
-  std::size_t fill_ = 0;
-  std::uint64_t total_ = 0;
-};
-
-void put_le(unsigned char* p, std::uint64_t v, int bytes) {
-  for (int k = 0; k < bytes; ++k) p[k] = static_cast<unsigned char>(v >> (8 * k));
-}
-std::uint64_t get_le(const unsigned char* p, int bytes) {
-  std::uint64_t v = 0;
-  for (int k = 0; k < bytes; ++k) v |= std::uint64_t{p[k]} << (8 * k);
-  return v;
-}
-
-// ---- POSIX helpers: every failure names the path and strerror(errno).
-[[noreturn]] void fail_errno(const std::string& what, const std::string& path) {
-  throw CheckpointError(what + " " + path + ": " + std::strerror(errno));
-}
-
-struct Fd {
-  int fd = -1;
-  ~Fd() {
-    if (fd >= 0) ::close(fd);
-  }
-};
-
-// Reads exactly n bytes at offset; false on a short read (the file changed under us).
-bool read_at(int fd, unsigned char* p, std::size_t n, off_t offset) {
-  while (n > 0) {
-    const ssize_t got = ::pread(fd, p, n, offset);
-    if (got < 0 && errno == EINTR) continue;
-    if (got <= 0) return false;
-    p += got;
-    n -= static_cast<std::size_t>(got);
-    offset += got;
-  }
-  return true;
-}
-
-// XXH64 of bytes [from, to) of an open file.
-std::uint64_t hash_range(int fd, off_t from, off_t to, const std::string& path) {
-  Xxh64 h;
-  std::vector<unsigned char> buf(1 << 20);
-  for (off_t at = from; at < to;) {
-    const std::size_t n = static_cast<std::size_t>(std::min<off_t>(to - at, static_cast<off_t>(buf.size())));
-    if (!read_at(fd, buf.data(), n, at)) fail_errno("cannot read checkpoint", path);
-    h.update(buf.data(), n);
-    at += static_cast<off_t>(n);
-  }
-  return h.digest();
-}
-
-std::uint64_t header_checksum(std::array<unsigned char, kUserBlock> header) {
-  std::memset(header.data() + kHeaderChecksumOffset, 0, 8);
-  Xxh64 h;
-  h.update(header.data(), header.size());
-  return h.digest();
-}
-
-// Checks magic, version, length and both checksums, without libhdf5. Throws on mismatch.
-void verify_file(const std::string& path) {
-  Fd f;
-  f.fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
-  if (f.fd < 0) fail_errno("cannot open checkpoint", path);
-  struct stat st;
-  if (::fstat(f.fd, &st) != 0) fail_errno("cannot stat checkpoint", path);
-  const auto size = static_cast<std::uint64_t>(st.st_size);
-  if (size == 0) throw CheckpointError("checkpoint " + path + " is empty (truncated, or not a dragsim checkpoint)");
-
-  std::array<unsigned char, kUserBlock> header{};
-  const std::size_t have = static_cast<std::size_t>(std::min<std::uint64_t>(size, kUserBlock));
-  if (!read_at(f.fd, header.data(), have, 0)) fail_errno("cannot read checkpoint", path);
-  if (std::memcmp(header.data(), kMagic, std::min(have, kMagicLength)) != 0)
-    throw CheckpointError(path + " is not a dragsim checkpoint (no DRAGSIM-CKPT magic)");
-  if (size < kUserBlock)
-    throw CheckpointError("checkpoint " + path + " is truncated: " + std::to_string(size) +
-                          " bytes, shorter than its 512-byte header");
-  if (std::memcmp(header.data(), kMagic, sizeof kMagic) != 0 ||
-      get_le(header.data() + kHeaderChecksumOffset, 8) != header_checksum(header))
-    throw CheckpointError("checkpoint " + path + " has a damaged header (header checksum mismatch)");
-  const auto version = static_cast<std::uint32_t>(get_le(header.data() + 16, 4));
-  if (version != kFormatVersion)
-    throw CheckpointError("checkpoint " + path + " has format version " + std::to_string(version) +
-                          "; this build reads version " + std::to_string(kFormatVersion));
-  if (get_le(header.data() + 20, 4) != kUserBlock)
-    throw CheckpointError("checkpoint " + path + " has a damaged header (user block size)");
-  const std::uint64_t length = get_le(header.data() + 24, 8);
-  if (size < length)
-    throw CheckpointError("checkpoint " + path + " is truncated: " + std::to_string(size) + " of " +
-                          std::to_string(length) + " bytes");
-  if (size > length)
-    throw CheckpointError("checkpoint " + path + " has " + std::to_string(size) + " bytes but its header says " +
-                          std::to_string(length) + ": trailing data, the file is damaged");
-  if (hash_range(f.fd, kUserBlock, static_cast<off_t>(length), path) != get_le(header.data() + kChecksumOffset, 8))
-    throw CheckpointError("checkpoint " + path + ": checksum mismatch, the file is damaged");
-}
-
-// Writes the header into the user block of a closed HDF5 file and fsyncs it.
-void seal_file(const std::string& tmp) {
-  Fd f;
-  f.fd = ::open(tmp.c_str(), O_RDWR | O_CLOEXEC);
-  if (f.fd < 0) fail_errno("cannot reopen temporary checkpoint", tmp);
-  struct stat st;
-  if (::fstat(f.fd, &st) != 0) fail_errno("cannot stat temporary checkpoint", tmp);
-  const auto length = static_cast<std::uint64_t>(st.st_size);
-  if (length < kUserBlock) throw CheckpointError("temporary checkpoint " + tmp + " is shorter than its user block");
-
-  std::array<unsigned char, kUserBlock> header{};
-  std::memcpy(header.data(), kMagic, sizeof kMagic);
-  put_le(header.data() + 16, kFormatVersion, 4);
-  put_le(header.data() + 20, kUserBlock, 4);
-  put_le(header.data() + 24, length, 8);
-  put_le(header.data() + kChecksumOffset, hash_range(f.fd, kUserBlock, static_cast<off_t>(length), tmp), 8);
-  put_le(header.data() + kHeaderChecksumOffset, header_checksum(header), 8);
-  for (std::size_t done = 0; done < kUserBlock;) {
-    const ssize_t n = ::pwrite(f.fd, header.data() + done, kUserBlock - done, static_cast<off_t>(done));
-    if (n < 0 && errno == EINTR) continue;
-    if (n <= 0) fail_errno("cannot write checkpoint header to", tmp);
-    done += static_cast<std::size_t>(n);
-  }
-  if (::fsync(f.fd) != 0) fail_errno("cannot fsync", tmp);
-  const int fd = f.fd;
-  f.fd = -1;
-  if (::close(fd) != 0) fail_errno("cannot close", tmp);  // NFS reports write errors here
-}
 
 // ---- libhdf5 wrappers: ids close themselves; errors become CheckpointError text.
 herr_t collect_error(unsigned, const H5E_error2_t* e, void* out) {
@@ -414,11 +231,20 @@ T read_attribute(hid_t object, const char* name, hid_t mem_type, H5T_class_t cls
   return value;
 }
 
-void write_hdf5(const std::string& tmp, const EngineState& s, const CheckpointMeta& meta) {
+// Builds the whole file in memory (core driver, no backing store) and returns its bytes.
+// libhdf5 never touches the disk: a failed write there (a full disk) leaves an HDF5 file
+// that cannot be closed and crashes the library at exit, so all file I/O is ours.
+std::vector<unsigned char> build_image(const std::string& path, const EngineState& s, const CheckpointMeta& meta) {
   H5Id fcpl(H5Pcreate(H5P_FILE_CREATE), H5Pclose, "cannot create a file property list");
   check(H5Pset_userblock(fcpl, kUserBlock), "cannot reserve the user block");
   check(H5Pset_obj_track_times(fcpl, 0), "cannot turn off root group timestamps");
-  H5Id file(H5Fcreate(tmp.c_str(), H5F_ACC_TRUNC, fcpl, H5P_DEFAULT), H5Fclose, "cannot create " + tmp);
+  // Small B-tree nodes: the default ones (about 2 KiB per chunked dataset, 1 KiB per
+  // group) would be a third of a 1000-grain file. Our datasets have few chunks each.
+  check(H5Pset_istore_k(fcpl, 2), "cannot set the chunk index node size");
+  check(H5Pset_sym_k(fcpl, 4, 4), "cannot set the group node size");
+  H5Id fapl(H5Pcreate(H5P_FILE_ACCESS), H5Pclose, "cannot create a file access property list");
+  check(H5Pset_fapl_core(fapl, 1 << 20, 0), "cannot select the in-memory file driver");
+  H5Id file(H5Fcreate(path.c_str(), H5F_ACC_TRUNC, fcpl, fapl), H5Fclose, "cannot create the in-memory file");
 
   write_attribute<std::uint32_t>(file, "format_version", H5T_STD_U32LE, H5T_NATIVE_UINT32, kFormatVersion);
   write_attribute<std::int64_t>(file, "step", H5T_STD_I64LE, H5T_NATIVE_INT64, s.step);
@@ -473,7 +299,15 @@ void write_hdf5(const std::string& tmp, const EngineState& s, const CheckpointMe
     write_array(g, "/external", "fx", fx);
     write_array(g, "/external", "fy", fy);
   }
-  file.close("cannot finish writing " + tmp);
+  check(H5Fflush(file, H5F_SCOPE_GLOBAL), "cannot flush the in-memory file");
+  const ssize_t size = H5Fget_file_image(file, nullptr, 0);
+  if (size < 0) fail_h5("cannot size the file image");
+  // The image starts at the superblock; the user block in front of it is ours to fill.
+  std::vector<unsigned char> image(kUserBlock + static_cast<std::size_t>(size));
+  if (H5Fget_file_image(file, image.data() + kUserBlock, static_cast<std::size_t>(size)) != size)
+    fail_h5("cannot copy the file image");
+  file.close("cannot close the in-memory file");
+  return image;
 }
 
 // A state whose arrays disagree would make a file no reader accepts: refuse to write it.
@@ -586,7 +420,7 @@ EngineState read_state(hid_t file) {
 template <class Result, class Read>
 Result read_verified(const std::string& path, Read read) {
   init_hdf5();
-  verify_file(path);
+  envelope::verify(path);
   try {
     H5Id fapl(H5Pcreate(H5P_FILE_ACCESS), H5Pclose, "cannot create a file access property list");
     H5Id file(H5Fopen(path.c_str(), H5F_ACC_RDONLY, fapl), H5Fclose, "libhdf5 cannot open checkpoint " + path);
@@ -643,37 +477,11 @@ void register_zstd_filter() { init_hdf5(); }
 
 std::uint64_t write_checkpoint(const std::string& path, const EngineState& state, const CheckpointMeta& meta) {
   init_hdf5();
-  const std::string tmp = path + ".tmp";
-  // Removes the temporary file on every way out but success.
-  struct TmpGuard {
-    const std::string& tmp;
-    bool keep = false;
-    ~TmpGuard() {
-      if (!keep) ::unlink(tmp.c_str());
-    }
-  } guard{tmp};
-
   try {
     validate_state(state);
-    {  // Create it ourselves first: a missing folder or a read-only disk gets errno text.
-      Fd f;
-      f.fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
-      if (f.fd < 0) fail_errno("cannot create checkpoint", tmp);
-    }
-    write_hdf5(tmp, state, meta);
-    seal_file(tmp);
-    struct stat st;
-    if (::stat(tmp.c_str(), &st) != 0) fail_errno("cannot stat", tmp);
-    if (::rename(tmp.c_str(), path.c_str()) != 0) fail_errno("cannot rename " + tmp + " to", path);
-    guard.keep = true;  // the name is gone; nothing left to remove
-
-    // The rename is durable only once the folder is on disk too.
-    std::string dir = std::filesystem::path(path).parent_path().string();
-    if (dir.empty()) dir = ".";
-    Fd d;
-    d.fd = ::open(dir.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
-    if (d.fd < 0 || ::fsync(d.fd) != 0) fail_errno("cannot fsync the folder of", path);
-    return static_cast<std::uint64_t>(st.st_size);
+    std::vector<unsigned char> image = build_image(path, state, meta);
+    envelope::seal(image);
+    return envelope::write_durably(path, image);
   } catch (const CheckpointError& e) {
     throw CheckpointError("cannot write checkpoint " + path + ": " + e.what());
   } catch (const std::bad_alloc&) {
@@ -692,13 +500,6 @@ Checkpoint read_checkpoint(const std::string& path) {
 
 CheckpointMeta read_checkpoint_meta(const std::string& path) {
   return read_verified<CheckpointMeta>(path, [](hid_t file) { return read_meta(file); });
-}
-
-bool is_checkpoint_file(const std::string& path) {
-  Fd f;
-  f.fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
-  unsigned char head[sizeof kMagic];
-  return f.fd >= 0 && read_at(f.fd, head, sizeof head, 0) && std::memcmp(head, kMagic, sizeof kMagic) == 0;
 }
 
 std::uint64_t raw_state_bytes(const EngineState& s) {

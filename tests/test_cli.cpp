@@ -103,22 +103,24 @@ fs::path* CliRun::scratch_ = nullptr;
 fs::path* CliRun::reference_ = nullptr;
 Result* CliRun::reference_result_ = nullptr;
 
-// A run exits 0 and writes the four output files; tracer.csv has the documented header and a
-// row every output.sample_every = 10 steps (200 / 10 = 20 rows, an exact count).
+// A run exits 0 and writes its output files; tracer.csv starts with the documented columns
+// (extra ones follow) and has a row for the start state and every output.sample_every = 10
+// steps (1 + 200 / 10 = 21 rows, an exact count).
 TEST_F(CliRun, WritesAllOutputs) {
-  for (const char* f : {"summary.json", "tracer.csv", "scenario.toml", "log.txt"})
+  for (const char* f : {"summary.json", "tracer.csv", "scenario.toml", "log.txt", "run.json",
+                        "events/events.dse", "checkpoints/step_000000000000.h5", "checkpoints/step_000000000200.h5"})
     EXPECT_TRUE(fs::is_regular_file(*reference_ / f)) << f;
   std::ifstream csv(*reference_ / "tracer.csv");
   std::string header;
   std::getline(csv, header);
-  EXPECT_EQ(header, "step,time,x,y,vx,vy,fx_contact,fy_contact,omega");
+  EXPECT_EQ(header.rfind("step,time,x,y,vx,vy,fx_contact,fy_contact,omega,", 0), 0u) << header;
   int rows = 0;
   std::string line, last;
   while (std::getline(csv, line))
     if (!line.empty()) ++rows, last = line;
-  EXPECT_EQ(rows, 20);
+  EXPECT_EQ(rows, 21);
   EXPECT_EQ(last.rfind("200,", 0), 0u) << last;
-  EXPECT_CONTAINS(slurp(*reference_ / "log.txt"), "done: 200 steps");
+  EXPECT_CONTAINS(slurp(*reference_ / "log.txt"), "done: step 200 (200 steps");
 }
 
 // summary.json carries every documented field. phi is 392 grains' area over 30 x 20 (0.7594,

@@ -1,0 +1,63 @@
+#!/bin/bash
+# dragsim's benchmark: the drag scene of ../shared/peers/lammps/bench.sh (phi = 0.80,
+# frictional, 210 x 105, D = 10 tracer, F_ex = 0.2, dt = 0.002, 5000 steps), timed beside
+# LAMMPS in the same session, plus the full MODEL.md scene, a frictionless and a mu = 1e-3
+# scene, threads, output cost and marginal memory. Writes tests/bench/results/<date>.md.
+# Usage: tests/bench/bench.sh [steps]     (needs build/dragsim; installs lammps if missing)
+set -euo pipefail
+here=$(cd "$(dirname "$0")" && pwd)
+root=$(cd "$here/../.." && pwd)
+steps=${1:-5000}
+work=${BENCH_WORK:-/tmp/dragsim_bench}
+mkdir -p "$work"
+bin="$root/build/dragsim"
+[ -x "$bin" ] || "$root/tools/setup.sh"
+lammps_line=$(bash "$root/../shared/peers/lammps/bench.sh" 1 "$work/lammps")
+lammps_ns=$(echo "$lammps_line" | sed -n 's/.*ns_per_particle_step=\([0-9.]*\).*/\1/p')
+pack="$work/lammps/pack_0.80.data"
+
+field() { /usr/bin/python3 -c "import json,sys; d=json.load(open('$1/summary.json')); print(eval('d' + sys.argv[1]))" "$2"; }
+run() {  # name scenario extra-args...
+  local name=$1 scen=$2; shift 2
+  "$bin" run "$root/scenarios/bench/$scen" --out "$work/$name" --force --quiet --steps "$steps" "$@" >/dev/null 2>&1
+  printf "| %s | %s | %.1f | %.0f | %.0f |\n" "$name" "$(field "$work/$name" "['particles']")" \
+    "$(field "$work/$name" "['ns_per_particle_step']")" "$(field "$work/$name" "['steps_per_second']")" \
+    "$(field "$work/$name" "['memory']['rss_bytes_per_particle']")"
+}
+ns() { field "$work/$1" "['ns_per_particle_step']"; }
+
+out="$here/results/$(date +%Y-%m-%d).md"
+{
+  echo "# Benchmark $(date -u +%Y-%m-%dT%H:%MZ)"
+  echo
+  echo "Machine: $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | sed 's/^ //'), $(nproc) cores; $(uname -r)."
+  echo "Build: $("$bin" inspect /dev/null 2>&1 | head -0)g++ -O2 -ffp-contract=off. Steps: $steps."
+  echo
+  echo "LAMMPS (same session): \`$lammps_line\`"
+  echo
+  echo "| scene | bodies | ns/particle-step | steps/s | RSS B/particle |"
+  echo "|---|---|---|---|---|"
+  run periodic_lammps_T1 periodic_lammps.toml --initial "$pack" --threads 1
+  run periodic_lammps_T2 periodic_lammps.toml --initial "$pack" --threads 2
+  run periodic_lammps_no_output periodic_lammps.toml --initial "$pack" --threads 1 --set output.events=false --set output.checkpoint_every=1000000000
+  run periodic_frictionless periodic_lammps.toml --initial "$pack" --threads 1 --set grains.mu_s=0
+  run walls_full_T1 walls_full.toml --threads 1
+  run walls_frictionless walls_full.toml --threads 1 --set grains.mu_s=0
+  run walls_mu_1e-3 walls_full.toml --threads 1 --set grains.mu_s=0 --set plate.mu=1e-3
+  run small_box_for_memory walls_full.toml --threads 1 --set box.lx=105
+  echo
+  t1=$(ns periodic_lammps_T1); t2=$(ns periodic_lammps_T2); q=$(ns periodic_lammps_no_output)
+  fr=$(ns periodic_frictionless)
+  /usr/bin/python3 - "$lammps_ns" "$t1" "$t2" "$q" "$fr" "$work" <<'PY'
+import json, sys
+lammps, t1, t2, quiet, fr = map(float, sys.argv[1:6]); work = sys.argv[6]
+big = json.load(open(f"{work}/walls_full_T1/summary.json")); small = json.load(open(f"{work}/small_box_for_memory/summary.json"))
+marginal = (big["memory"]["rss_bytes"] - small["memory"]["rss_bytes"]) / (big["particles"] - small["particles"])
+print(f"- speed against LAMMPS, one thread, same scene and packing: **{lammps / t1:.2f}x** ({lammps:.1f} / {t1:.1f} ns per particle-step)")
+print(f"- two threads against one: {t1 / t2:.2f}x")
+print(f"- events and checkpoints at default intervals cost {100 * (t1 - quiet) / quiet:+.1f}% against none")
+print(f"- frictionless against frictional: {fr / t1:.2f} of the cost")
+print(f"- marginal memory: {marginal:.0f} B per particle, (RSS(N2) - RSS(N1)) / (N2 - N1) between the 210 x 105 and 105 x 105 walls scenes")
+PY
+} | tee "$out"
+echo "written: $out"
