@@ -1,6 +1,9 @@
 #include "tools/src/summary.hpp"
 
+#include <malloc.h>
+
 #include <cmath>
+#include <fstream>
 #include <iomanip>
 #include <nlohmann/json.hpp>
 #include <sstream>
@@ -140,6 +143,19 @@ std::string write_summary(const Simulation& sim, const Scenario& scenario, const
   summary["ns_per_particle_step"] =
       stats.steps ? stats.seconds * 1e9 / (static_cast<double>(stats.steps) * sim.bodies().size()) : 0.0;
   summary["list_rebuilds"] = sim.contacts().rebuild_count();
+  {
+    // Resident memory now (freed packing buffers returned first) and at its peak.
+    malloc_trim(0);
+    std::ifstream status("/proc/self/status");
+    std::string line;
+    long rss_kb = -1, peak_kb = -1;
+    while (std::getline(status, line)) {
+      if (line.rfind("VmRSS:", 0) == 0) rss_kb = std::stol(line.substr(6));
+      if (line.rfind("VmHWM:", 0) == 0) peak_kb = std::stol(line.substr(6));
+    }
+    summary["memory"] = {{"rss_bytes", rss_kb * 1024}, {"peak_rss_bytes", peak_kb * 1024},
+                         {"rss_bytes_per_particle", rss_kb * 1024.0 / sim.bodies().size()}};
+  }
   summary["checkpoint_compression_ratio"] = number_or_null(stats.compression_ratio);
   write_file_atomically(dir.summary(), summary.dump(2) + "\n");
   return report.str();
