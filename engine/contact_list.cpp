@@ -82,13 +82,13 @@ void ContactList::rebuild(const Bodies& bodies, const Model& model, bool has_tra
     row_.clear();
     const bool is_tracer = has_tracer && a == 0;
     if (is_tracer) {
-      const double reach_max = bodies.radius[0] + max_grain_radius + model.skin;
+      const double reach_max = bodies.radius[0] + max_grain_radius + model.tracer_skin();
       const int cx0 = static_cast<int>(std::floor((bodies.x[0] - reach_max) * grid.inv_size_x));
       const int cx1 = static_cast<int>(std::floor((bodies.x[0] + reach_max) * grid.inv_size_x));
       const int cy0 = static_cast<int>(std::floor((bodies.y[0] - reach_max) * grid.inv_size_y));
       const int cy1 = static_cast<int>(std::floor((bodies.y[0] + reach_max) * grid.inv_size_y));
       visit_cells(cx0, cx1, cy0, cy1, [&](std::uint32_t b) {
-        if (within(0, b, bodies.radius[0] + bodies.radius[b] + model.skin)) row_.push_back(b);
+        if (within(0, b, bodies.radius[0] + bodies.radius[b] + model.tracer_skin())) row_.push_back(b);
       });
     } else {
       const int cx = grid.cell_x(bodies.x[a]);

@@ -365,6 +365,7 @@ bool Simulation::kick_drift() {
   const double* y0 = contacts_.reference_y().data();
   const std::int32_t* ix0 = contacts_.reference_image_x().data();
   const std::int32_t* iy0 = contacts_.reference_image_y().data();
+  const long first_grain = has_tracer_ ? 1 : 0;
   double worst = 0.0;
 #pragma omp parallel for num_threads(threads_) schedule(static) reduction(max : worst)
   for (long i = 0; i < n; ++i) {
@@ -381,9 +382,17 @@ bool Simulation::kick_drift() {
     b.y[i] = y;
     const double dx = (x - x0[i]) + lx * (b.image_x[i] - ix0[i]);
     const double dy = (y - y0[i]) + ly * (b.image_y[i] - iy0[i]);
-    worst = std::max(worst, dx * dx + dy * dy);
+    if (i >= first_grain) worst = std::max(worst, dx * dx + dy * dy);
   }
-  return worst > 0.25 * model_.skin * model_.skin;  // (skin / 2)^2
+  // Two grains closing by half the skin each could touch; so could the tracer closing by
+  // its skin less a grain's half skin.
+  const double half_skin = 0.5 * model_.skin;
+  if (worst > half_skin * half_skin) return true;
+  if (!has_tracer_) return false;
+  const double dx = (b.x[0] - x0[0]) + lx * (b.image_x[0] - ix0[0]);
+  const double dy = (b.y[0] - y0[0]) + ly * (b.image_y[0] - iy0[0]);
+  const double tracer_reach = model_.tracer_skin() - half_skin;
+  return dx * dx + dy * dy > tracer_reach * tracer_reach;
 }
 
 void Simulation::step() {

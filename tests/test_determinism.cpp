@@ -113,7 +113,7 @@ TEST(Determinism, SnapshotRestoreSplitRunIsBitwiseTheUnbrokenRun) {
     s.apply_override("plate.mu=1e-3");
     s.apply_override("run.skin=0.1");  // frequent rebuilds, so one falls inside the run
     const SceneSetup setup = build_scene(s, "");
-    const long total = 1500;
+    const long total = 3000;
     Simulation reference(s.model(), setup.bodies, setup.has_tracer, 1);
     long rebuild_step = -1, quiet_step = -1, creation_step = -1, break_step = -1;
     long rebuilds = reference.contacts().rebuild_count(), touching = reference.touching_pairs();

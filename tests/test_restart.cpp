@@ -30,7 +30,7 @@ const std::string kBinary = DRAGSIM_BINARY;
 const std::string kDemo = std::string(DRAGSIM_SOURCE_DIR) + "/scenarios/demo.toml";
 // The CI restart scene: ~800 grains, a D = 6 tracer, frictional, plate friction, a thin
 // skin so that list rebuilds fall inside short runs.
-const std::vector<std::string> kScene = {"box.lx=40", "box.ly=30", "tracer.diameter=6", "plate.mu=1e-3",
+const std::vector<std::string> kScene = {"box.lx=40", "box.ly=30", "tracer.diameter=6", "tracer.force=1", "plate.mu=1e-3",
                                          "run.skin=0.1", "output.checkpoint_every=500", "output.digest_every=100"};
 
 std::string sets(const std::vector<std::string>& extra = {}) {
@@ -101,7 +101,7 @@ class Restart : public ::testing::Test {
     root_ = fs::temp_directory_path() / ("dragsim_restart_" + std::to_string(getpid()));
     fs::remove_all(root_);
     fs::create_directories(root_);
-    ASSERT_EQ(sh(kBinary + " run " + kDemo + " --out " + (root_ / "whole").string() + " --quiet --steps 1500" + sets()), 0);
+    ASSERT_EQ(sh(kBinary + " run " + kDemo + " --out " + (root_ / "whole").string() + " --quiet --steps 3000" + sets()), 0);
   }
   static void TearDownTestSuite() { fs::remove_all(root_); }
   static fs::path whole() { return root_ / "whole"; }
@@ -118,7 +118,7 @@ SplitPoints find_split_points() {
   Simulation sim(s.model(), std::move(setup.bodies), setup.has_tracer, 1);
   SplitPoints p;
   long rebuilds = sim.contacts().rebuild_count(), touching = sim.touching_pairs();
-  for (long k = 1; k < 1400; ++k) {
+  for (long k = 1; k < 2900; ++k) {
     sim.step();
     const long r = sim.contacts().rebuild_count(), t = sim.touching_pairs();
     if (k > 100 && k % 500 != 0) {  // not on a checkpoint step, so the split really adds one
@@ -150,7 +150,7 @@ TEST_F(Restart, SplitRunEqualsUnbrokenRunAtFourKindsOfStep) {
   for (long k : {p.rebuild, p.quiet, p.creation, p.breaking}) {
     const fs::path dir = root_ / ("split_" + std::to_string(k));
     ASSERT_EQ(sh(kBinary + " run " + kDemo + " --out " + dir.string() + " --quiet --steps " + std::to_string(k) + sets()), 0);
-    ASSERT_EQ(sh(kBinary + " resume " + dir.string() + " --quiet --steps 1500 --threads 2"), 0);
+    ASSERT_EQ(sh(kBinary + " resume " + dir.string() + " --quiet --steps 3000 --threads 2"), 0);
     EXPECT_EQ(digest_of(dir), digest_of(whole())) << "split at " << k;
     for (const auto& [step, d] : checkpoint_digests(dir))
       if (whole_ckpts.count(step)) EXPECT_EQ(d, whole_ckpts.at(step)) << "checkpoint " << step << ", split at " << k;
@@ -163,12 +163,12 @@ TEST_F(Restart, SplitRunEqualsUnbrokenRunAtFourKindsOfStep) {
 // P2: writing events and checkpoints (or not, or more often) never changes the trajectory.
 TEST_F(Restart, OutputNeverChangesTheTrajectory) {
   const fs::path quiet = root_ / "no_output";
-  ASSERT_EQ(sh(kBinary + " run " + kDemo + " --out " + quiet.string() + " --quiet --steps 1500" +
+  ASSERT_EQ(sh(kBinary + " run " + kDemo + " --out " + quiet.string() + " --quiet --steps 3000" +
                sets({"output.events=false", "output.checkpoint_every=100000"})),
             0);
   EXPECT_EQ(digest_of(quiet), digest_of(whole()));
   const fs::path busy = root_ / "busy_output";
-  ASSERT_EQ(sh(kBinary + " run " + kDemo + " --out " + busy.string() + " --quiet --steps 1500" +
+  ASSERT_EQ(sh(kBinary + " run " + kDemo + " --out " + busy.string() + " --quiet --steps 3000" +
                sets({"output.checkpoint_every=37", "output.force_chain_every=50", "output.digest_every=1"})),
             0);
   EXPECT_EQ(digest_of(busy), digest_of(whole()));
@@ -178,13 +178,13 @@ TEST_F(Restart, OutputNeverChangesTheTrajectory) {
 // its digest at every step in the busy-output run).
 TEST_F(Restart, ReplayRebuildsTheLiveStateBitwise) {
   const fs::path live = root_ / "every_digest";
-  ASSERT_EQ(sh(kBinary + " run " + kDemo + " --out " + live.string() + " --quiet --steps 1500" +
+  ASSERT_EQ(sh(kBinary + " run " + kDemo + " --out " + live.string() + " --quiet --steps 3000" +
                sets({"output.digest_every=1"})),
             0);
   std::map<long, std::uint64_t> logged;
   for (const Event& e : read_event_stream((live / "events/events.dse").string()).events)
     if (auto d = std::get_if<DigestEvent>(&e)) logged[d->step] = d->digest;
-  for (long k : {0L, 1L, 499L, 500L, 777L, 1499L}) {
+  for (long k : {0L, 1L, 499L, 500L, 777L, 2999L}) {
     const fs::path out = root_ / ("replay_" + std::to_string(k) + ".h5");
     ASSERT_EQ(sh(kBinary + " replay " + live.string() + " --step " + std::to_string(k) + " --out " + out.string()), 0);
     const Checkpoint c = read_checkpoint(out.string());
@@ -240,19 +240,19 @@ TEST_F(Restart, AuditPassesCleanRunsAndNamesTheFirstDivergingStep) {
 // one and still reaches the unbroken run's digest.
 TEST_F(Restart, ResumeSkipsADamagedCheckpoint) {
   const fs::path dir = root_ / "damaged";
-  ASSERT_EQ(sh(kBinary + " run " + kDemo + " --out " + dir.string() + " --quiet --steps 1200" + sets()), 0);
+  ASSERT_EQ(sh(kBinary + " run " + kDemo + " --out " + dir.string() + " --quiet --steps 2200" + sets()), 0);
   {
-    std::fstream f(dir / "checkpoints/step_000000001200.h5", std::ios::in | std::ios::out | std::ios::binary);
+    std::fstream f(dir / "checkpoints/step_000000002200.h5", std::ios::in | std::ios::out | std::ios::binary);
     f.seekp(4000);
     f.put('\x5a');
   }
   int code = -1;
-  const std::string inspect = output_of(kBinary + " inspect " + (dir / "checkpoints/step_000000001200.h5").string(), &code);
+  const std::string inspect = output_of(kBinary + " inspect " + (dir / "checkpoints/step_000000002200.h5").string(), &code);
   EXPECT_EQ(code, 2) << inspect;
-  const std::string out = output_of(kBinary + " resume " + dir.string() + " --steps 1500", &code);
+  const std::string out = output_of(kBinary + " resume " + dir.string() + " --steps 3000", &code);
   EXPECT_EQ(code, 0) << out;
   EXPECT_NE(out.find("skipping a damaged checkpoint"), std::string::npos) << out;
-  EXPECT_NE(out.find("step 1000"), std::string::npos) << out;
+  EXPECT_NE(out.find("step 2000"), std::string::npos) << out;
   EXPECT_EQ(digest_of(dir), digest_of(whole()));
   EXPECT_EQ(events_of(dir), events_of(whole()));
 }
@@ -322,7 +322,7 @@ TEST_F(Restart, FullDiskFailsCleanlyAndKeepsTheLastCheckpoint) {
     GTEST_SKIP() << "cannot mount a small tmpfs here (needs root): full-disk test skipped";
   int code = -1;
   const std::string out = output_of(kBinary + " run " + kDemo + " --out " + (mnt / "run").string() +
-                                        " --quiet --steps 1500" + sets({"output.checkpoint_every=100"}),
+                                        " --quiet --steps 3000" + sets({"output.checkpoint_every=100"}),
                                     &code);
   EXPECT_EQ(code, 1) << out;
   EXPECT_NE(out.find("No space left on device"), std::string::npos) << out;
