@@ -455,6 +455,14 @@ void place_at_random(const PackingRequest& q, const Geometry& g, const std::vect
   }
 }
 
+void permute(std::vector<double>& v, const std::vector<int>& order) {
+  std::vector<double> out(v.size());
+  for (std::size_t k = 0; k < order.size(); ++k) out[k] = v[order[k]];
+  v.swap(out);
+}
+
+}  // namespace
+
 // Order of grains by cell of side about `cell` in row-major order, ties by index.
 std::vector<int> spatial_order(const std::vector<double>& x, const std::vector<double>& y,
                                double box_x, double box_y, double cell) {
@@ -472,13 +480,6 @@ std::vector<int> spatial_order(const std::vector<double>& x, const std::vector<d
   return order;
 }
 
-void permute(std::vector<double>& v, const std::vector<int>& order) {
-  std::vector<double> out(v.size());
-  for (std::size_t k = 0; k < order.size(); ++k) out[k] = v[order[k]];
-  v.swap(out);
-}
-
-}  // namespace
 
 Packing make_packing(const PackingRequest& q) {
   validate(q);

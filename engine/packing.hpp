@@ -34,6 +34,11 @@ struct PackingError : std::runtime_error {
 
 Packing make_packing(const PackingRequest& request);
 
+// A memory order for grains: by cell of side about `cell` in row-major order, ties by
+// index. Neighbours then sit close in memory, which the force loop's caches need.
+std::vector<int> spatial_order(const std::vector<double>& x, const std::vector<double>& y,
+                               double box_x, double box_y, double cell);
+
 // Largest overlap of a configuration (pairs, walls and the tracer at the box centre).
 double largest_overlap(const PackingRequest& geometry, const std::vector<double>& x,
                        const std::vector<double>& y, const std::vector<double>& diameter);

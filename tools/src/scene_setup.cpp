@@ -44,6 +44,15 @@ SceneSetup build_scene(const Scenario& scenario, const std::string& initial_file
     }
     if (s.has_tracer)
       s.removed_by_tracer = remove_overlapping(grains, cx, cy, tracer_d, model.box_x, model.box_y, !model.has_walls());
+    // Files come in any order (LAMMPS's is random); ids follow space, for the caches.
+    const std::vector<int> order = spatial_order(grains.x, grains.y, model.box_x, model.box_y, 2.0);
+    GrainSet sorted = grains;
+    for (std::size_t k = 0; k < order.size(); ++k) {
+      sorted.x[k] = grains.x[order[k]];
+      sorted.y[k] = grains.y[order[k]];
+      sorted.diameter[k] = grains.diameter[order[k]];
+    }
+    grains = std::move(sorted);
     s.source = initial_file;
   }
   s.packing_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
