@@ -124,6 +124,12 @@ void ContactList::rebuild(const Bodies& bodies, const Model& model, bool has_tra
   second.swap(new_second_);
   tangential_spring.swap(new_spring_);
   touching.swap(new_touching_);
+  // The old list is not needed until the next rebuild: give its memory back rather than
+  // hold two lists (rebuilds are rare, so the allocation costs nothing measurable).
+  std::vector<std::uint32_t>().swap(new_first_);
+  std::vector<std::uint32_t>().swap(new_second_);
+  std::vector<double>().swap(new_spring_);
+  std::vector<std::uint8_t>().swap(new_touching_);
 
   // Incidence lists. Pairs are visited in (first, second) order, so body b receives its
   // partners below b first (as second) and then those above b (as first): ascending.

@@ -429,14 +429,29 @@ void Simulation::restore_touching_flags() {
 
 void Simulation::contact_changes(std::vector<ContactChange>& out) const {
   out.clear();
+  // Changes are rare: test eight flags at a time and look closer only where one is set.
   const std::uint8_t* touch = contacts_.touching.data();
-  for (std::size_t k = 0; k < contacts_.size(); ++k)
-    if (touch[k] & 2u) out.push_back({contacts_.first[k], contacts_.second[k], (touch[k] & 1u) != 0});
+  const std::size_t pairs = contacts_.size();
+  auto any_set = [](const std::uint8_t* p, std::uint64_t mask) {
+    std::uint64_t word;
+    std::memcpy(&word, p, sizeof word);
+    return (word & mask) != 0;
+  };
+  constexpr std::uint64_t kPairChanged = 0x0202020202020202ULL, kWallChanged = 0x0c0c0c0c0c0c0c0cULL;
+  for (std::size_t k = 0; k < pairs; k += 8) {
+    if (k + 8 <= pairs && !any_set(touch + k, kPairChanged)) continue;
+    for (std::size_t q = k; q < std::min(k + 8, pairs); ++q)
+      if (touch[q] & 2u) out.push_back({contacts_.first[q], contacts_.second[q], (touch[q] & 1u) != 0});
+  }
   if (!model_.has_walls()) return;
-  for (std::uint32_t i = 0; i < wall_touching_.size(); ++i) {
-    const std::uint8_t w = wall_touching_[i];
-    if (w & 4u) out.push_back({i, kBottomWall, (w & 1u) != 0});
-    if (w & 8u) out.push_back({i, kTopWall, (w & 2u) != 0});
+  const std::uint8_t* wall = wall_touching_.data();
+  const std::uint32_t n = static_cast<std::uint32_t>(wall_touching_.size());
+  for (std::uint32_t k = 0; k < n; k += 8) {
+    if (k + 8 <= n && !any_set(wall + k, kWallChanged)) continue;
+    for (std::uint32_t i = k; i < std::min(k + 8, n); ++i) {
+      if (wall[i] & 4u) out.push_back({i, kBottomWall, (wall[i] & 1u) != 0});
+      if (wall[i] & 8u) out.push_back({i, kTopWall, (wall[i] & 2u) != 0});
+    }
   }
 }
 
