@@ -533,19 +533,30 @@ double Simulation::elastic_energy() const {
   return e;
 }
 
-double Simulation::largest_overlap() const {
+double Simulation::largest_overlap(std::uint32_t* body) const {
   const Bodies& b = bodies_;
   double worst = 0.0;
+  std::uint32_t where = 0;
   const bool periodic_y = model_.y_boundary == YBoundary::periodic;
   for (std::size_t k = 0; k < contacts_.size(); ++k) {
     const std::uint32_t i = contacts_.first[k], j = contacts_.second[k];
     const double dx = minimum_image(b.x[i] - b.x[j], model_.box_x);
     const double dy = periodic_y ? minimum_image(b.y[i] - b.y[j], model_.box_y) : b.y[i] - b.y[j];
-    worst = std::max(worst, b.radius[i] + b.radius[j] - std::sqrt(dx * dx + dy * dy));
+    const double overlap = b.radius[i] + b.radius[j] - std::sqrt(dx * dx + dy * dy);
+    if (overlap > worst) {
+      worst = overlap;
+      where = j;
+    }
   }
   if (model_.has_walls())
-    for (std::size_t i = 0; i < b.size(); ++i)
-      worst = std::max({worst, b.radius[i] - b.y[i], b.y[i] + b.radius[i] - model_.box_y});
+    for (std::uint32_t i = 0; i < b.size(); ++i) {
+      const double overlap = std::max(b.radius[i] - b.y[i], b.y[i] + b.radius[i] - model_.box_y);
+      if (overlap > worst) {
+        worst = overlap;
+        where = i;
+      }
+    }
+  if (body) *body = where;
   return worst;
 }
 

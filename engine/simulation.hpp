@@ -83,7 +83,8 @@ class Simulation {
   void grain_mean_velocity(double& vx, double& vy) const;
   double kinetic_energy() const;        // translational + rotational, all bodies
   double elastic_energy() const;        // normal and tangential springs, walls included
-  double largest_overlap() const;       // over touching pairs and walls
+  // Over touching pairs and walls; `body` (optional) gets one body of the worst contact.
+  double largest_overlap(std::uint32_t* body = nullptr) const;
   long touching_pairs() const;
   // Contacts that formed or broke in the last step, pairs in canonical order then walls.
   void contact_changes(std::vector<ContactChange>& out) const;

@@ -63,6 +63,9 @@ void announce(Logger& say, const SceneSetup& setup, const Model& model, bool fro
   say(m.str());
   if (from_file && setup.has_tracer)
     say("removed " + std::to_string(setup.removed_by_tracer) + " grains that overlapped the tracer's disk");
+  if (setup.packing_overlap > 0.1)
+    say("warning: heavy initial overlaps (largest " + std::to_string(setup.packing_overlap) +
+        " d): the first steps release their elastic energy as motion");
 }
 
 // Keys a branch may not change: the saved state fixes them.

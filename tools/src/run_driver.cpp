@@ -29,26 +29,49 @@ namespace {
 std::atomic<int> stop_signal{0};
 extern "C" void on_stop_signal(int sig) { stop_signal = sig; }
 
-// Refuses to continue from a state that has blown up, naming the likely cause.
-void check_stability(const Simulation& sim, double contact_time) {
+// A state that has blown up: a non-finite value, an overlap over half a small grain, or a
+// body moving more than a twentieth of a grain per step (energy growing without bound).
+// Returns what went wrong, naming the step, the body and the likely cause; empty if fine.
+std::string stability_problem(const Simulation& sim, double small_diameter, double contact_time) {
   const Bodies& b = sim.bodies();
+  const double dt = sim.model().dt;
+  std::ostringstream cause;
+  if (dt > contact_time / 50.0)
+    cause << "Likely cause: dt too large for k_n and m: contact time is " << contact_time << ", dt is " << dt
+          << " (keep dt below about contact time / 50)";
+  else
+    cause << "dt is small enough for k_n and m (contact time " << contact_time << ", dt " << dt
+          << "), so the likely cause is a load too large for k_n: the tracer force F_ex = "
+          << sim.model().tracer_force << " drives grains into each other faster than the springs can part them";
+  std::ostringstream msg;
+  double fastest = 0.0;
+  std::size_t fastest_body = 0;
   for (std::size_t i = 0; i < b.size(); ++i) {
     if (!std::isfinite(b.x[i] + b.y[i] + b.vx[i] + b.vy[i] + b.omega[i])) {
-      std::ostringstream msg;
       msg << "the state blew up at step " << sim.step_count() << ": body " << i
-          << " has a non-finite position or velocity. Likely cause: dt too large for k_n and m: "
-             "contact time is " << contact_time << ", dt is " << sim.model().dt;
-      throw RunFailure(msg.str());
+          << " has a non-finite position or velocity. " << cause.str();
+      return msg.str();
+    }
+    const double speed2 = b.vx[i] * b.vx[i] + b.vy[i] * b.vy[i];
+    if (speed2 > fastest) {
+      fastest = speed2;
+      fastest_body = i;
     }
   }
-  const double overlap = sim.largest_overlap();
-  if (overlap > 0.5) {
-    std::ostringstream msg;
-    msg << "the state blew up at step " << sim.step_count() << ": an overlap of " << overlap
-        << " d (over half a small grain). Likely cause: dt too large for k_n and m (contact time is "
-        << contact_time << ", dt is " << sim.model().dt << ") or a force too large for k_n";
-    throw RunFailure(msg.str());
+  fastest = std::sqrt(fastest);
+  if (fastest * dt > 0.05 * small_diameter) {
+    msg << "the state blew up at step " << sim.step_count() << ": body " << fastest_body << " moves at " << fastest
+        << " d/tau, over a twentieth of a grain per step: the energy is growing without bound. " << cause.str();
+    return msg.str();
   }
+  std::uint32_t body = 0;
+  const double overlap = sim.largest_overlap(&body);
+  if (overlap > 0.5 * small_diameter) {
+    msg << "the state blew up at step " << sim.step_count() << ": body " << body << " overlaps by " << overlap
+        << " d, over half a small grain. " << cause.str();
+    return msg.str();
+  }
+  return {};
 }
 
 class Progress {
@@ -198,6 +221,7 @@ class Outputs {
   }
 
   const TracerRow& last_row() const { return last_row_; }
+  long last_checkpoint() const { return last_checkpoint_; }
   double compression_ratio() const { return compression_ratio_; }
   void finish() {
     if (events_) events_->flush();
@@ -239,7 +263,8 @@ int drive_run(Simulation& sim, const Scenario& scenario, const RunDirectory& dir
               const DriverOptions& options, Logger& say) {
   const Model& model = sim.model();
   const long target = record.target_step;
-  const double small_mass = std::pow(scenario.real("grains.small_diameter"), 2);
+  const double small_diameter = scenario.real("grains.small_diameter");
+  const double small_mass = small_diameter * small_diameter;
   const double contact_time = contact_duration(model.normal_stiffness, model.normal_damping, 0.5 * small_mass);
   Outputs outputs(sim, scenario, dir, record, options);
   if (options.fresh) outputs.observe(true);
@@ -250,14 +275,22 @@ int drive_run(Simulation& sim, const Scenario& scenario, const RunDirectory& dir
   const long first = sim.step_count();
   Progress progress(first, target, !options.quiet);
   const long sample_every = scenario.integer("output.sample_every");
-  const long stability_every = std::max(1000L, sample_every);
+  const long stability_every = 100;  // O(N + pairs) once in 100 steps: well under 1%
+  const long checkpoint_every = scenario.integer("output.checkpoint_every");
   double window_v = 0.0, window_f = 0.0;
   long window_n = 0;
   const auto loop_start = std::chrono::steady_clock::now();
   while (sim.step_count() < target && !stop_signal) {
     sim.step();
-    outputs.observe(false);
     const long step = sim.step_count();
+    // Checked before anything is written, so a blown-up state never becomes a checkpoint.
+    if (step % stability_every == 0 || step % checkpoint_every == 0 || step == target) {
+      const std::string problem = stability_problem(sim, small_diameter, contact_time);
+      if (!problem.empty())
+        throw RunFailure(problem + ". Stopped without writing this state; the last checkpoint (step " +
+                         std::to_string(outputs.last_checkpoint()) + ") is kept");
+    }
+    outputs.observe(false);
     if (step % sample_every == 0) {
       window_v += -outputs.last_row().vx;
       window_f += outputs.last_row().fx_contact;
@@ -267,13 +300,14 @@ int drive_run(Simulation& sim, const Scenario& scenario, const RunDirectory& dir
         window_n = 0;
       }
     }
-    if (step % stability_every == 0) check_stability(sim, contact_time);
   }
   const double loop_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - loop_start).count();
   progress.finish();
   std::signal(SIGINT, previous_int);
   std::signal(SIGTERM, previous_term);
-  check_stability(sim, contact_time);
+  if (const std::string problem = stability_problem(sim, small_diameter, contact_time); !problem.empty())
+    throw RunFailure(problem + ". Stopped without writing this state; the last checkpoint (step " +
+                     std::to_string(outputs.last_checkpoint()) + ") is kept");
   outputs.checkpoint();  // the end of the run, or where the signal stopped it
   outputs.finish();
   const long done = sim.step_count() - first;

@@ -65,6 +65,11 @@ SceneSetup build_scene(const Scenario& scenario, const std::string& initial_file
   PackingRequest geometry = scenario.packing_request();
   geometry.tracer_diameter = s.has_tracer ? tracer_d : 0.0;
   s.packing_overlap = largest_overlap(geometry, grains.x, grains.y, grains.diameter);
+  const double small = scenario.real("grains.small_diameter");
+  if (!initial_file.empty() && s.packing_overlap > 0.5 * small)
+    throw InputError(initial_file + ": grains overlap by up to " + std::to_string(s.packing_overlap) +
+                     " d, over half a small grain, where the linear contact law means nothing; relax the "
+                     "configuration first (or start from a packing)");
   return s;
 }
 

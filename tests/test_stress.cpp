@@ -1,0 +1,168 @@
+// Stability stress tests at CI scale (issue: speed and robustness). Each case either stays
+// correct (bounded energy, finite state) or refuses with a message that names the problem.
+#include <gtest/gtest.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+
+#include "checkpoint/checkpoint.hpp"
+#include "engine/simulation.hpp"
+
+namespace fs = std::filesystem;
+using namespace dragsim;
+
+namespace {
+
+const std::string kBinary = DRAGSIM_BINARY;
+const std::string kDemo = std::string(DRAGSIM_SOURCE_DIR) + "/scenarios/demo.toml";
+const std::string kSmall = " --quiet --set box.lx=40 --set box.ly=30 --set tracer.diameter=6";
+
+struct Outcome {
+  int code;
+  std::string output;
+  fs::path dir;
+};
+
+Outcome run(const std::string& name, const std::string& args) {
+  const fs::path dir = fs::temp_directory_path() / ("dragsim_stress_" + std::to_string(getpid()) + "_" + name);
+  fs::remove_all(dir);
+  const std::string command = kBinary + " run " + kDemo + " --out " + dir.string() + kSmall + " " + args + " 2>&1";
+  std::string text;
+  FILE* p = popen(command.c_str(), "r");
+  char buf[4096];
+  while (std::size_t n = std::fread(buf, 1, sizeof buf, p)) text.append(buf, n);
+  const int status = pclose(p);
+  return {WIFEXITED(status) ? WEXITSTATUS(status) : -1, text, dir};
+}
+
+nlohmann::json summary(const fs::path& dir) {
+  std::ifstream in(dir / "summary.json");
+  return nlohmann::json::parse(in);
+}
+
+// Every checkpoint left behind must read back whole: a failure never damages one.
+void expect_checkpoints_intact(const fs::path& dir) {
+  int count = 0;
+  for (const auto& e : fs::directory_iterator(dir / "checkpoints")) {
+    EXPECT_EQ(e.path().extension(), ".h5") << e.path();
+    EXPECT_NO_THROW(read_checkpoint(e.path().string())) << e.path();
+    ++count;
+  }
+  EXPECT_GT(count, 0);
+}
+
+}  // namespace
+
+// dt raised towards and past the stability limit: the engine detects the blow-up, names the
+// step, the body and the cause (dt against the contact time), exits 1, and keeps the last
+// good checkpoint. Small dt runs stay finite.
+TEST(Stress, RaisingDtUntilBlowUpIsDetectedAndExplained) {
+  bool blew_up = false;
+  for (const char* dt : {"0.02", "0.1", "0.3", "0.6"}) {
+    const Outcome o = run(std::string("dt_") + dt, std::string("--steps 5000 --set output.checkpoint_every=500 --set run.dt=") + dt);
+    if (o.code == 0) {
+      const auto s = summary(o.dir);
+      EXPECT_FALSE(blew_up) << "dt " << dt << " ran although a smaller dt blew up";
+      EXPECT_TRUE(s["tracer"]["V_mean"].is_number()) << "dt " << dt;
+      continue;
+    }
+    blew_up = true;
+    EXPECT_EQ(o.code, 1) << o.output;
+    EXPECT_NE(o.output.find("blew up at step"), std::string::npos) << o.output;
+    EXPECT_NE(o.output.find("body "), std::string::npos) << o.output;
+    EXPECT_NE(o.output.find("dt too large for k_n and m: contact time is 2.62"), std::string::npos) << o.output;
+    EXPECT_NE(o.output.find("the last checkpoint (step"), std::string::npos) << o.output;
+    expect_checkpoints_intact(o.dir);
+  }
+  EXPECT_TRUE(blew_up) << "dt = 0.6 (a quarter of the contact time) must blow up";
+}
+
+// A very large F_ex (V* > 1): either a finite, bounded run or a clear refusal that blames
+// the load (dt is fine here), never NaN in the results.
+TEST(Stress, VeryLargeTracerForceRunsOrRefusesClearly) {
+  for (const char* force : {"3", "20"}) {
+    const Outcome o = run(std::string("force_") + force, std::string("--steps 4000 --set tracer.force=") + force);
+    if (o.code == 0) {
+      const auto s = summary(o.dir);
+      ASSERT_TRUE(s["tracer"]["V_mean"].is_number()) << o.output;
+      EXPECT_TRUE(std::isfinite(s["tracer"]["V_mean"].get<double>()));
+    } else {
+      EXPECT_EQ(o.code, 1) << o.output;
+      EXPECT_NE(o.output.find("load too large for k_n"), std::string::npos) << o.output;
+      expect_checkpoints_intact(o.dir);
+    }
+  }
+}
+
+// phi = 0.84, at jamming: a packing either comes out overlap-free or the run is refused
+// (exit 2) with a message about jamming, within its FIRE budget.
+TEST(Stress, PhiAtJammingPacksOrRefusesWithinBudget) {
+  const Outcome o = run("phi084", "--steps 200 --set grains.phi=0.84 --set packing.max_iterations=200000");
+  if (o.code == 0) {
+    EXPECT_LT(summary(o.dir)["initial_state"]["largest_overlap"].get<double>(), 1e-6);
+  } else {
+    EXPECT_EQ(o.code, 2) << o.output;
+    EXPECT_NE(o.output.find("jamming"), std::string::npos) << o.output;
+    EXPECT_FALSE(fs::exists(o.dir)) << "a refused run leaves no directory behind";
+  }
+}
+
+// Rolling resistance at 10x the default (zeta = 4470, zeta dt / I = 72 for a small grain):
+// the exact update stays stable; the run ends with a finite, bounded state.
+TEST(Stress, TenfoldRollingResistanceStaysStable) {
+  const Outcome o = run("zeta4470", "--steps 5000 --set contact.rolling_resistance=4470");
+  ASSERT_EQ(o.code, 0) << o.output;
+  const auto s = summary(o.dir);
+  EXPECT_TRUE(std::isfinite(s["tracer"]["V_mean"].get<double>()));
+  // Engine level: a spinning grain decays exactly as exp(-zeta t / I), never reversing.
+  Model m;
+  m.box_x = m.box_y = 20;
+  m.y_boundary = YBoundary::periodic;
+  m.rolling_resistance = 4470;
+  Bodies b;
+  b.add(10, 10, 1.0, 1.0);
+  b.omega[0] = 1.0;
+  Simulation sim(m, b, false);
+  for (int k = 1; k <= 20; ++k) {
+    sim.step();
+    EXPECT_GE(sim.bodies().omega[0], 0.0);
+    const double exact = std::exp(-4470.0 * k * m.dt / b.inertia[0]);  // 1e-31 per step
+    if (exact > 1e-290) EXPECT_NEAR(sim.bodies().omega[0] / exact, 1.0, 1e-9) << "step " << k;
+  }
+}
+
+// Heavy initial overlaps from --initial: moderate ones (0.3 d) are warned about and released
+// with bounded energy; absurd ones (0.7 d) are refused as bad input, naming the file.
+TEST(Stress, HeavyInitialOverlapsAreReleasedOrRefused) {
+  const fs::path dir = fs::temp_directory_path() / ("dragsim_stress_overlap_" + std::to_string(getpid()));
+  fs::create_directories(dir);
+  for (double overlap : {0.3, 0.7}) {
+    const fs::path csv = dir / ("grains_" + std::to_string(overlap) + ".csv");
+    std::ofstream out(csv);
+    out << "x,y,diameter\n";
+    // Pairs of small grains on a loose grid, each pair overlapping by `overlap`.
+    for (int i = 0; i < 12; ++i)
+      for (int j = 0; j < 8; ++j) {
+        const double x = 2.0 + 3.0 * i, y = 2.0 + 3.5 * j;
+        if (std::hypot(x - 20.0, y - 15.0) < 6.0) continue;
+        out << x << "," << y << ",1\n" << x + 1.0 - overlap << "," << y << ",1\n";
+      }
+    out.close();
+    const Outcome o = run("overlap_" + std::to_string(overlap), "--steps 3000 --initial " + csv.string());
+    if (overlap < 0.5) {
+      ASSERT_EQ(o.code, 0) << o.output;
+      EXPECT_NE(o.output.find("heavy initial overlaps"), std::string::npos) << o.output;
+      EXPECT_TRUE(std::isfinite(summary(o.dir)["tracer"]["V_mean"].get<double>()));
+    } else {
+      EXPECT_EQ(o.code, 2) << o.output;
+      EXPECT_NE(o.output.find("over half a small grain"), std::string::npos) << o.output;
+      EXPECT_NE(o.output.find(csv.string()), std::string::npos) << o.output;
+    }
+  }
+  fs::remove_all(dir);
+}
