@@ -409,15 +409,13 @@ void Simulation::step() {
 // changes exactly as the unbroken one does.
 void Simulation::restore_touching_flags() {
   const Bodies& b = bodies_;
-  const bool periodic_y = model_.y_boundary == YBoundary::periodic;
   const std::size_t pairs = contacts_.size();
   pair_fx_.assign(pairs, 0.0);
   pair_fy_.assign(pairs, 0.0);
   for (std::size_t k = 0; k < pairs; ++k) {
     const std::uint32_t i = contacts_.first[k], j = contacts_.second[k];
-    const double dx = minimum_image(b.x[i] - b.x[j], model_.box_x);
-    const double dy_raw = b.y[i] - b.y[j];
-    const double dy = periodic_y ? minimum_image(dy_raw, model_.box_y) : dy_raw;
+    double dx, dy;
+    separation(i, j, dx, dy);
     const double reach = b.radius[i] + b.radius[j];
     contacts_.touching[k] = dx * dx + dy * dy < reach * reach;
   }
@@ -457,14 +455,12 @@ void Simulation::contact_changes(std::vector<ContactChange>& out) const {
 
 void Simulation::force_chain(std::vector<ChainContact>& out) const {
   out.clear();
-  const Bodies& b = bodies_;
-  const bool periodic_y = model_.y_boundary == YBoundary::periodic;
   const bool friction = model_.frictional_grains();
   for (std::size_t k = 0; k < contacts_.size(); ++k) {
     if (!(contacts_.touching[k] & 1u)) continue;
     const std::uint32_t i = contacts_.first[k], j = contacts_.second[k];
-    const double dx = minimum_image(b.x[i] - b.x[j], model_.box_x);
-    const double dy = periodic_y ? minimum_image(b.y[i] - b.y[j], model_.box_y) : b.y[i] - b.y[j];
+    double dx, dy;
+    separation(i, j, dx, dy);
     const double r = std::sqrt(dx * dx + dy * dy);
     const double nx = r > 0.0 ? dx / r : 1.0, ny = r > 0.0 ? dy / r : 0.0;
     const double ft = friction ? pair_ft_[k] : 0.0;
@@ -509,11 +505,10 @@ double Simulation::kinetic_energy() const {
 double Simulation::elastic_energy() const {
   const Bodies& b = bodies_;
   double e = 0.0;
-  const bool periodic_y = model_.y_boundary == YBoundary::periodic;
   for (std::size_t k = 0; k < contacts_.size(); ++k) {
     const std::uint32_t i = contacts_.first[k], j = contacts_.second[k];
-    const double dx = minimum_image(b.x[i] - b.x[j], model_.box_x);
-    const double dy = periodic_y ? minimum_image(b.y[i] - b.y[j], model_.box_y) : b.y[i] - b.y[j];
+    double dx, dy;
+    separation(i, j, dx, dy);
     const double overlap = b.radius[i] + b.radius[j] - std::sqrt(dx * dx + dy * dy);
     if (overlap > 0.0) {
       e += 0.5 * model_.normal_stiffness * overlap * overlap;
@@ -537,11 +532,10 @@ double Simulation::largest_overlap(std::uint32_t* body) const {
   const Bodies& b = bodies_;
   double worst = 0.0;
   std::uint32_t where = 0;
-  const bool periodic_y = model_.y_boundary == YBoundary::periodic;
   for (std::size_t k = 0; k < contacts_.size(); ++k) {
     const std::uint32_t i = contacts_.first[k], j = contacts_.second[k];
-    const double dx = minimum_image(b.x[i] - b.x[j], model_.box_x);
-    const double dy = periodic_y ? minimum_image(b.y[i] - b.y[j], model_.box_y) : b.y[i] - b.y[j];
+    double dx, dy;
+    separation(i, j, dx, dy);
     const double overlap = b.radius[i] + b.radius[j] - std::sqrt(dx * dx + dy * dy);
     if (overlap > worst) {
       worst = overlap;

@@ -99,6 +99,12 @@ class Simulation {
   Simulation(const Model& model, Bodies bodies, bool has_tracer, int threads, RestoreTag);
   template <bool Friction> void evaluate_pair_forces();
   void restore_touching_flags();
+  // Minimum-image separation r_i - r_j (periodic x, and y when periodic).
+  void separation(std::uint32_t i, std::uint32_t j, double& dx, double& dy) const {
+    dx = minimum_image(bodies_.x[i] - bodies_.x[j], model_.box_x);
+    const double dy_raw = bodies_.y[i] - bodies_.y[j];
+    dy = model_.y_boundary == YBoundary::periodic ? minimum_image(dy_raw, model_.box_y) : dy_raw;
+  }
   void evaluate_forces();
   template <bool PlateFriction> void half_kick();
   template <bool PlateFriction> bool kick_drift();

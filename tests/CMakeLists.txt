@@ -22,3 +22,7 @@ if(SLOW_SOURCES)
   gtest_discover_tests(dragsim_slow_tests DISCOVERY_TIMEOUT 60
     PROPERTIES LABELS slow TIMEOUT 3600)
 endif()
+
+# Benchmarks (tests/bench/): built, never run by ctest.
+add_executable(dragsim_work_precision ${CMAKE_CURRENT_SOURCE_DIR}/bench/work_precision.cpp)
+target_link_libraries(dragsim_work_precision PRIVATE dragsim_app)
