@@ -25,6 +25,14 @@ struct Bodies {
 
   std::size_t size() const { return x.size(); }
 
+  // Drops the slack that add()'s push_back growth leaves (up to half of each array).
+  void shrink_to_fit() {
+    for (auto* v : {&x, &y, &vx, &vy, &omega, &fx, &fy, &torque, &radius, &mass, &inv_mass, &inertia})
+      v->shrink_to_fit();
+    image_x.shrink_to_fit();
+    image_y.shrink_to_fit();
+  }
+
   void add(double px, double py, double diameter, double body_mass) {
     x.push_back(px);
     y.push_back(py);

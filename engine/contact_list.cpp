@@ -122,6 +122,8 @@ void ContactList::rebuild(const Bodies& bodies, const Model& model, bool has_tra
   }
   first.swap(new_first_);
   second.swap(new_second_);
+  first.shrink_to_fit();  // push_back growth may have left up to twice the room
+  second.shrink_to_fit();
   tangential_spring.swap(new_spring_);
   touching.swap(new_touching_);
   // The old list is not needed until the next rebuild: give its memory back rather than

@@ -38,7 +38,7 @@ struct Model {
 
   // Integration and neighbour search.
   double dt = 0.002;
-  double skin = 0.3;                   // Verlet skin; a pure speed knob, never changes results
+  double skin = 0.2;                   // Verlet skin; a pure speed knob, never changes results
   // The tracer moves fastest; a wider skin of its own keeps it from forcing most rebuilds.
   double tracer_skin() const { return skin > 1.0 ? skin : 1.0; }
 

@@ -22,14 +22,16 @@ Simulation::Simulation(const Model& model, Bodies bodies, bool has_tracer, int t
 Simulation::Simulation(const Model& model, Bodies bodies, bool has_tracer, int threads, RestoreTag)
     : model_(model), bodies_(std::move(bodies)), has_tracer_(has_tracer) {
   set_threads(threads);
+  bodies_.shrink_to_fit();
   const std::size_t n = bodies_.size();
   if (n == 0) throw std::invalid_argument("a scene needs at least one body");
   if (!(model_.dt > 0.0)) throw std::invalid_argument("dt must be positive");
   wall_spring_bottom_.assign(n, 0.0);
   wall_spring_top_.assign(n, 0.0);
-  wall_fx_.assign(n, 0.0);
-  plate_fx_.assign(n, 0.0);
-  wall_touching_.assign(n, 0);
+  // Per-body buffers of features the scene may not have: nothing is held for them then.
+  if (model_.has_walls()) wall_fx_.assign(n, 0.0);
+  if (model_.has_plate_friction()) plate_fx_.assign(n, 0.0);
+  if (model_.has_walls()) wall_touching_.assign(n, 0);
   spin_decay_.resize(n);
   spin_gain_.resize(n);
   const double h = 0.5 * model_.dt;
@@ -558,6 +560,24 @@ long Simulation::touching_pairs() const {
   long count = 0;
   for (std::uint8_t t : contacts_.touching) count += t & 1u;
   return count;
+}
+
+namespace {
+template <class... V>
+std::size_t capacity_bytes(const V&... v) {
+  return ((v.capacity() * sizeof(typename V::value_type)) + ...);
+}
+}  // namespace
+
+std::size_t Simulation::memory_bytes() const {
+  const Bodies& b = bodies_;
+  const ContactList& c = contacts_;
+  return capacity_bytes(b.x, b.y, b.image_x, b.image_y, b.vx, b.vy, b.omega, b.fx, b.fy, b.torque, b.radius, b.mass,
+                        b.inv_mass, b.inertia) +
+         capacity_bytes(c.first, c.second, c.tangential_spring, c.touching, c.offsets, c.incident, c.reference_x(),
+                        c.reference_y(), c.reference_image_x(), c.reference_image_y()) +
+         capacity_bytes(pair_fx_, pair_fy_, pair_ft_, wall_spring_bottom_, wall_spring_top_, wall_fx_, plate_fx_,
+                        wall_touching_, spin_decay_, spin_gain_);
 }
 
 // ---- Digest: a 64-bit hash over the bit patterns of the state, in particle-id order.

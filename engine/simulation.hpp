@@ -91,6 +91,9 @@ class Simulation {
   // Every touching body pair with its forces (the force-chain network), canonical order.
   void force_chain(std::vector<ChainContact>& out) const;
 
+  // Bytes the engine holds in its arrays (bodies, contact list, buffers), by capacity.
+  std::size_t memory_bytes() const;
+
   // 64-bit digest of the full dynamic state in particle-id order (no timing in it).
   std::uint64_t state_digest() const;
 

@@ -69,7 +69,7 @@ const std::vector<KeySpec>& schema() {
       {"run.dt", Kind::real, 0.002, 0, inf, true, false, {}, false, "time step, tau"},
       {"run.steps", Kind::integer, std::int64_t{100000}, 1, 1e15, false, false, {}, false, "steps to run"},
       {"run.seed", Kind::integer, std::int64_t{1}, 0, 9.2e18, false, false, {}, false, "packing seed"},
-      {"run.skin", Kind::real, 0.3, 0, inf, true, false, {}, false, "Verlet skin, d (speed only, never results)"},
+      {"run.skin", Kind::real, 0.2, 0, inf, true, false, {}, false, "Verlet skin, d (speed only, never results)"},
       {"run.threads", Kind::integer, std::int64_t{1}, 1, 1024, false, false, {}, false,
        "threads (results never depend on it)"},
       {"packing.max_overlap", Kind::real, 1e-6, 0, inf, true, false, {}, false, "largest overlap accepted, d"},

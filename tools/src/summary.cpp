@@ -154,7 +154,10 @@ std::string write_summary(const Simulation& sim, const Scenario& scenario, const
       if (line.rfind("VmHWM:", 0) == 0) peak_kb = std::stol(line.substr(6));
     }
     summary["memory"] = {{"rss_bytes", rss_kb * 1024}, {"peak_rss_bytes", peak_kb * 1024},
-                         {"rss_bytes_per_particle", rss_kb * 1024.0 / sim.bodies().size()}};
+                         {"rss_bytes_per_particle", rss_kb * 1024.0 / sim.bodies().size()},
+                         {"engine_bytes", sim.memory_bytes()},
+                         {"engine_bytes_per_particle", static_cast<double>(sim.memory_bytes()) / sim.bodies().size()},
+                         {"candidate_pairs", sim.contacts().size()}};
   }
   summary["checkpoint_compression_ratio"] = number_or_null(stats.compression_ratio);
   write_file_atomically(dir.summary(), summary.dump(2) + "\n");
