@@ -53,11 +53,13 @@ import json, sys
 lammps, t1, t2, quiet, fr = map(float, sys.argv[1:6]); work = sys.argv[6]
 big = json.load(open(f"{work}/walls_full_T1/summary.json")); small = json.load(open(f"{work}/small_box_for_memory/summary.json"))
 marginal = (big["memory"]["rss_bytes"] - small["memory"]["rss_bytes"]) / (big["particles"] - small["particles"])
+engine = (big["memory"]["engine_bytes"] - small["memory"]["engine_bytes"]) / (big["particles"] - small["particles"])
 print(f"- speed against LAMMPS, one thread, same scene and packing: **{lammps / t1:.2f}x** ({lammps:.1f} / {t1:.1f} ns per particle-step)")
 print(f"- two threads against one: {t1 / t2:.2f}x")
 print(f"- events and checkpoints at default intervals cost {100 * (t1 - quiet) / quiet:+.1f}% against none")
 print(f"- frictionless against frictional: {fr / t1:.2f} of the cost")
 print(f"- marginal memory: {marginal:.0f} B per particle, (RSS(N2) - RSS(N1)) / (N2 - N1) between the 210 x 105 and 105 x 105 walls scenes")
+print(f"  (RSS moves with the allocator; the engine's own arrays hold {engine:.0f} B per particle, by capacity)")
 PY
 } | tee "$out"
 echo "written: $out"
