@@ -14,8 +14,18 @@ namespace dragsim {
 
 Simulation::Simulation(const Model& model, Bodies bodies, bool has_tracer, int threads)
     : Simulation(model, std::move(bodies), has_tracer, threads, RestoreTag{}) {
-  contacts_.rebuild(bodies_, model_, has_tracer_);
+  rebuild_contacts();
   evaluate_forces();
+}
+
+// A rebuild renumbers the pairs, so the per-pair force buffers start again from +0: the
+// force loop writes a buffer only while its pair touches or as it parts.
+void Simulation::rebuild_contacts() {
+  contacts_.rebuild(bodies_, model_, has_tracer_);
+  const std::size_t pairs = contacts_.size();
+  pair_fx_.assign(pairs, 0.0);
+  pair_fy_.assign(pairs, 0.0);
+  if (model_.frictional_grains()) pair_ft_.assign(pairs, 0.0);
 }
 
 // Everything but the first force evaluation: factors, drives and the constant forces.
@@ -94,7 +104,7 @@ Simulation Simulation::restore(const Model& model, EngineState state, bool has_t
       sim.bodies_.fy[e.body] += e.fy;
     }
   }
-  sim.contacts_.rebuild(sim.bodies_, sim.model_, has_tracer);
+  sim.rebuild_contacts();
   // Put the springs back on their pairs (both lists are in canonical order).
   std::size_t q = 0;
   for (const TangentialSpring& s : state.springs) {
@@ -138,9 +148,6 @@ void Simulation::add_external_force(std::uint32_t body, double fx, double fy) {
 template <bool Friction>
 void Simulation::evaluate_pair_forces() {
   const long pairs = static_cast<long>(contacts_.size());
-  pair_fx_.resize(pairs);
-  pair_fy_.resize(pairs);
-  if (Friction) pair_ft_.resize(pairs);
   const Bodies& b = bodies_;
   const std::uint32_t* first = contacts_.first.data();
   const std::uint32_t* second = contacts_.second.data();
@@ -162,16 +169,25 @@ void Simulation::evaluate_pair_forces() {
     const double reach = b.radius[i] + b.radius[j];
     const double r2 = dx * dx + dy * dy;
     const std::uint8_t touching = r2 < reach * reach;
-    touch[k] = touching | static_cast<std::uint8_t>(((touch[k] & 1u) != touching) << 1);
-    if (!touching) {  // exactly +0, and the spring forgets
-      pair_fx_[k] = 0.0;
-      pair_fy_[k] = 0.0;
-      if (Friction) {
-        pair_ft_[k] = 0.0;
-        spring[k] = 0.0;
+    if (!touching) {
+      // Most candidate pairs stay apart; their buffers already hold +0, so write only when
+      // the pair has just parted (the force becomes exactly +0 and the spring forgets), or
+      // to clear last step's change flag.
+      const std::uint8_t was = touch[k];
+      if (was) {
+        touch[k] = static_cast<std::uint8_t>((was & 1u) << 1);
+        if (was & 1u) {
+          pair_fx_[k] = 0.0;
+          pair_fy_[k] = 0.0;
+          if (Friction) {
+            pair_ft_[k] = 0.0;
+            spring[k] = 0.0;
+          }
+        }
       }
       continue;
     }
+    touch[k] = static_cast<std::uint8_t>(1u | ((touch[k] & 1u) ^ 1u) << 1);
     const double r = std::sqrt(r2);
     // Coincident centres have no normal; push along +x rather than divide by zero.
     const double nx = r > 0.0 ? dx / r : 1.0, ny = r > 0.0 ? dy / r : 0.0;
@@ -400,7 +416,7 @@ bool Simulation::kick_drift() {
 void Simulation::step() {
   const bool plate = model_.has_plate_friction();
   const bool moved = plate ? kick_drift<true>() : kick_drift<false>();
-  if (moved) contacts_.rebuild(bodies_, model_, has_tracer_);
+  if (moved) rebuild_contacts();
   evaluate_forces();
   if (plate) half_kick<true>(); else half_kick<false>();
   ++step_;
@@ -412,8 +428,6 @@ void Simulation::step() {
 void Simulation::restore_touching_flags() {
   const Bodies& b = bodies_;
   const std::size_t pairs = contacts_.size();
-  pair_fx_.assign(pairs, 0.0);
-  pair_fy_.assign(pairs, 0.0);
   for (std::size_t k = 0; k < pairs; ++k) {
     const std::uint32_t i = contacts_.first[k], j = contacts_.second[k];
     double dx, dy;

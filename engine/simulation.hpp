@@ -102,6 +102,7 @@ class Simulation {
   Simulation(const Model& model, Bodies bodies, bool has_tracer, int threads, RestoreTag);
   template <bool Friction> void evaluate_pair_forces();
   void restore_touching_flags();
+  void rebuild_contacts();
   // Minimum-image separation r_i - r_j (periodic x, and y when periodic).
   void separation(std::uint32_t i, std::uint32_t j, double& dx, double& dy) const {
     dx = minimum_image(bodies_.x[i] - bodies_.x[j], model_.box_x);
