@@ -40,6 +40,19 @@ Outcome run(const std::string& name, const std::string& args) {
   return {WIFEXITED(status) ? WEXITSTATUS(status) : -1, text, dir};
 }
 
+// Removes this process's run directories when the suite ends.
+class StressCleanup : public ::testing::Environment {
+ public:
+  void TearDown() override {
+    const std::string prefix = "dragsim_stress_" + std::to_string(getpid()) + "_";
+    std::error_code ec;
+    for (const auto& e : fs::directory_iterator(fs::temp_directory_path(), ec))
+      if (e.path().filename().string().rfind(prefix, 0) == 0) fs::remove_all(e.path(), ec);
+  }
+};
+[[maybe_unused]] ::testing::Environment* const kStressCleanup =
+    ::testing::AddGlobalTestEnvironment(new StressCleanup);
+
 nlohmann::json summary(const fs::path& dir) {
   std::ifstream in(dir / "summary.json");
   return nlohmann::json::parse(in);
