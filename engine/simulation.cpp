@@ -80,6 +80,13 @@ Simulation Simulation::restore(const Model& model, EngineState state, bool has_t
   const std::size_t n = state.bodies.size();
   if (state.wall_spring_bottom.size() != n || state.wall_spring_top.size() != n)
     throw std::invalid_argument("saved state: wall springs do not match the body count");
+  // A branch may switch friction off: springs from a frictional past must not linger on
+  // pairs the frictionless kernel never revisits (a plain resume has none to drop).
+  if (!model.frictional_grains()) state.springs.clear();
+  if (!model.has_walls() || model.wall_friction == 0.0) {
+    std::fill(state.wall_spring_bottom.begin(), state.wall_spring_bottom.end(), 0.0);
+    std::fill(state.wall_spring_top.begin(), state.wall_spring_top.end(), 0.0);
+  }
   Simulation sim(model, std::move(state.bodies), has_tracer, threads, RestoreTag{});
   sim.step_ = state.step;
   sim.wall_spring_bottom_ = std::move(state.wall_spring_bottom);
@@ -466,6 +473,17 @@ void Simulation::contact_changes(std::vector<ContactChange>& out) const {
       if (wall[i] & 4u) out.push_back({i, kBottomWall, (wall[i] & 1u) != 0});
       if (wall[i] & 8u) out.push_back({i, kTopWall, (wall[i] & 2u) != 0});
     }
+  }
+}
+
+void Simulation::current_contacts(std::vector<ContactChange>& out) const {
+  out.clear();
+  for (std::size_t k = 0; k < contacts_.size(); ++k)
+    if (contacts_.touching[k] & 1u) out.push_back({contacts_.first[k], contacts_.second[k], true});
+  if (!model_.has_walls()) return;
+  for (std::uint32_t i = 0; i < wall_touching_.size(); ++i) {
+    if (wall_touching_[i] & 1u) out.push_back({i, kBottomWall, true});
+    if (wall_touching_[i] & 2u) out.push_back({i, kTopWall, true});
   }
 }
 

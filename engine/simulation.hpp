@@ -88,7 +88,10 @@ class Simulation {
   long touching_pairs() const;
   // Contacts that formed or broke in the last step, pairs in canonical order then walls.
   void contact_changes(std::vector<ContactChange>& out) const;
+  // Every contact now, as "begin" records in the same order (the start of a stream).
+  void current_contacts(std::vector<ContactChange>& out) const;
   // Every touching body pair with its forces (the force-chain network), canonical order.
+  // Forces come from the last evaluation: a freshly restored engine has none until it steps.
   void force_chain(std::vector<ChainContact>& out) const;
 
   // Bytes the engine holds in its arrays (bodies, contact list, buffers), by capacity.

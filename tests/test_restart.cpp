@@ -282,7 +282,11 @@ TEST_F(Restart, InterruptedAndKilledRunsResumeExactly) {
   const fs::path ref = root_ / "long_whole";
   const std::string longer = " --steps 30000";
   ASSERT_EQ(sh(kBinary + " run " + kDemo + " --out " + ref.string() + " --quiet" + longer + sets()), 0);
-  for (int signal_number : {SIGINT, SIGKILL, SIGKILL}) {
+  // One SIGINT, then SIGKILLs at seeded random moments (seed fixed so failures repeat).
+  std::srand(20261212);
+  std::vector<int> strikes = {SIGINT};
+  for (int k = 0; k < 10; ++k) strikes.push_back(SIGKILL);
+  for (int signal_number : strikes) {
     const fs::path dir = root_ / ("signal_" + std::to_string(signal_number) + "_" + std::to_string(std::rand() % 1000));
     const pid_t pid = fork();
     if (pid == 0) {
@@ -293,7 +297,7 @@ TEST_F(Restart, InterruptedAndKilledRunsResumeExactly) {
     // Wait until the run is stepping (its first periodic checkpoint exists), then strike.
     for (int k = 0; k < 400 && !fs::exists(dir / "checkpoints/step_000000000500.h5"); ++k)
       std::this_thread::sleep_for(std::chrono::milliseconds(25));
-    std::this_thread::sleep_for(std::chrono::milliseconds(50 + std::rand() % 400));
+    std::this_thread::sleep_for(std::chrono::milliseconds(std::rand() % 600));
     kill(pid, signal_number);
     int status = 0;
     waitpid(pid, &status, 0);
@@ -301,8 +305,9 @@ TEST_F(Restart, InterruptedAndKilledRunsResumeExactly) {
       ASSERT_TRUE(WIFEXITED(status));
       EXPECT_EQ(WEXITSTATUS(status), 1);
       EXPECT_NE(slurp(dir / "log.txt").find("interrupted by signal 2"), std::string::npos);
-    } else {
-      ASSERT_TRUE(WIFSIGNALED(status)) << "the run ended before the kill; make it longer";
+    } else if (!WIFSIGNALED(status)) {
+      // The run finished before the strike (a fast machine): it must still be whole.
+      ASSERT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0);
     }
     int code = -1;
     const std::string out = output_of(kBinary + " resume " + dir.string() + " --quiet", &code);
@@ -334,4 +339,96 @@ TEST_F(Restart, FullDiskFailsCleanlyAndKeepsTheLastCheckpoint) {
   }
   EXPECT_GT(readable, 0);
   umount(mnt.c_str());
+}
+
+// A branch from any checkpoint with new physics: a packing-only run (--steps 0) serves as
+// the branch point; switching friction off leaves no stale springs, so the branch itself
+// resumes and audits; its stream opens with every contact of its first state.
+TEST_F(Restart, BranchFromAPackingSwitchingFrictionOffResumesAndAudits) {
+  const fs::path pack = root_ / "packing_only";
+  ASSERT_EQ(sh(kBinary + " run " + kDemo + " --out " + pack.string() + " --quiet --steps 0" + sets()), 0);
+  ASSERT_TRUE(fs::exists(pack / "checkpoints/step_000000000000.h5"));
+  // A frictional run to step 1000, then a frictionless branch from it.
+  const fs::path base = root_ / "frictional_base";
+  ASSERT_EQ(sh(kBinary + " run " + kDemo + " --out " + base.string() + " --quiet --steps 1000" + sets()), 0);
+  const fs::path branch = root_ / "frictionless_branch";
+  int code = -1;
+  std::string out = output_of(kBinary + " branch " + (base / "checkpoints/step_000000001000.h5").string() + " --out " +
+                                  branch.string() + " --quiet --steps 1200 --set grains.mu_s=0 --set output.force_chain_every=100",
+                              &code);
+  ASSERT_EQ(code, 0) << out;
+  std::ifstream in(branch / "summary.json");
+  const auto summary = nlohmann::json::parse(in);
+  EXPECT_EQ(summary.at("branched_from").at("step").get<long>(), 1000);
+  EXPECT_EQ(summary.at("steps").get<long>(), 2200);
+  out = output_of(kBinary + " audit " + branch.string(), &code);
+  EXPECT_EQ(code, 0) << out;
+  const fs::path split = root_ / "frictionless_branch_split";
+  fs::copy(branch, split, fs::copy_options::recursive);
+  fs::remove(split / "checkpoints/step_000000002200.h5");
+  out = output_of(kBinary + " resume " + split.string() + " --quiet", &code);
+  EXPECT_EQ(code, 0) << out;
+  EXPECT_EQ(digest_of(split), digest_of(branch));
+  // The stream opens with begins for every contact at step 1000, and no force-chain frame
+  // at the restored (unstepped) start.
+  const StreamContents s = read_event_stream((branch / "events/events.dse").string());
+  long begins_at_start = 0, chains_at_start = 0;
+  for (const Event& e : s.events) {
+    if (auto b = std::get_if<ContactBegin>(&e)) begins_at_start += b->step == 1000;
+    if (auto f = std::get_if<ForceChainFrame>(&e)) chains_at_start += f->step == 1000;
+  }
+  EXPECT_GT(begins_at_start, 100);
+  EXPECT_EQ(chains_at_start, 0);
+  // A branch may not change what the state fixes.
+  out = output_of(kBinary + " branch " + (base / "checkpoints/step_000000001000.h5").string() + " --out " +
+                      (root_ / "bad_branch").string() + " --set box.lx=50",
+                  &code);
+  EXPECT_EQ(code, 2) << out;
+  EXPECT_NE(out.find("box.lx"), std::string::npos) << out;
+}
+
+// Resume keeps its checkpoint's physics: an edited DIR/scenario.toml that changes physics is
+// refused naming the key; output settings may change. A run that reached its target but
+// lost its summary gets one.
+TEST_F(Restart, ResumeKeepsTheCheckpointPhysicsAndWritesAMissingSummary) {
+  const fs::path dir = root_ / "edited";
+  fs::copy(whole(), dir, fs::copy_options::recursive);
+  fs::remove(dir / "checkpoints/step_000000003000.h5");
+  const std::string original = slurp(dir / "scenario.toml");
+  std::string edited = original;
+  edited.replace(edited.find("eta_n = 0.75"), 12, "eta_n = 0.5");
+  std::ofstream(dir / "scenario.toml") << edited;
+  int code = -1;
+  std::string out = output_of(kBinary + " resume " + dir.string(), &code);
+  EXPECT_EQ(code, 2) << out;
+  EXPECT_NE(out.find("contact.eta_n"), std::string::npos) << out;
+  std::ofstream(dir / "scenario.toml") << original;
+  out = output_of(kBinary + " resume " + dir.string() + " --quiet", &code);
+  EXPECT_EQ(code, 0) << out;
+  EXPECT_EQ(digest_of(dir), digest_of(whole()));
+  fs::remove(dir / "summary.json");
+  out = output_of(kBinary + " resume " + dir.string(), &code);
+  EXPECT_EQ(code, 0) << out;
+  EXPECT_NE(out.find("has no summary"), std::string::npos) << out;
+  EXPECT_EQ(digest_of(dir), digest_of(whole()));
+}
+
+// --force replaces a run directory, never another directory or the working one; --set
+// with both eta_n and restitution is refused like a file that sets both.
+TEST_F(Restart, ForceOnlyReplacesRunDirectoriesAndSetLayersAreChecked) {
+  const fs::path other = root_ / "not_a_run";
+  fs::create_directories(other);
+  std::ofstream(other / "precious.txt") << "keep me";
+  int code = -1;
+  std::string out = output_of(kBinary + " run " + kDemo + " --out " + other.string() + " --force --steps 10" + sets(), &code);
+  EXPECT_EQ(code, 2) << out;
+  EXPECT_TRUE(fs::exists(other / "precious.txt"));
+  out = output_of("cd " + other.string() + " && " + kBinary + " run " + kDemo + " --out . --force --steps 10" + sets(), &code);
+  EXPECT_EQ(code, 2) << out;
+  EXPECT_TRUE(fs::exists(other / "precious.txt"));
+  out = output_of(kBinary + " run " + kDemo + " --out " + (root_ / "both").string() +
+                      " --steps 10 --set contact.eta_n=0.5 --set contact.restitution=0.9" + sets(),
+                  &code);
+  EXPECT_EQ(code, 2) << out;
+  EXPECT_NE(out.find("not both"), std::string::npos) << out;
 }

@@ -183,7 +183,7 @@ TEST(ScenarioValidation, ImpossibleValuesViaSetNamed) {
       {"contact.normal_stiffness", "-1"}, {"contact.normal_stiffness", "0"},
       {"contact.eta_n", "-0.1"},    {"box.y_boundary", "sideways"}, {"run.dt", "fast"},
       {"grains.phi", "abc"},        {"grains.phi", "nan"},      {"run.dt", "inf"},
-      {"run.steps", "1.5"},         {"run.steps", "0"},         {"contact.clip_normal", "yes"},
+      {"run.steps", "1.5"},         {"run.steps", "-1"},        {"contact.clip_normal", "yes"},
       {"contact.restitution", "0"}, {"contact.restitution", "1.1"}, {"box.lx", ""},
   };
   for (const auto& [key, value] : bad) {

@@ -4,6 +4,9 @@
 #include <cstdio>
 #include <cstdlib>
 #include <thread>
+#if defined(__SSE2__)
+#include <xmmintrin.h>
+#endif
 
 #include "checkpoint/checkpoint.hpp"
 #include "engine/packing.hpp"
@@ -22,9 +25,25 @@ void choose_wait_policy(int threads) {
   if (threads > static_cast<int>(std::thread::hardware_concurrency())) setenv("OMP_WAIT_POLICY", "PASSIVE", 1);
 }
 
+// Flush-to-zero and denormals-are-zero change results (ARCHITECTURE.md P4); something
+// loaded into the process (a library built with -ffast-math) may have set them. Clear
+// them, and say so, before any state is computed.
+void check_denormal_mode() {
+#if defined(__SSE2__)
+  constexpr unsigned kFlushToZero = 1u << 15, kDenormalsAreZero = 1u << 6;
+  const unsigned csr = _mm_getcsr();
+  if (csr & (kFlushToZero | kDenormalsAreZero)) {
+    std::fprintf(stderr, "dragsim: warning: the FPU had flush-to-zero/denormals-are-zero set; clearing them so "
+                         "that results stay bitwise reproducible\n");
+    _mm_setcsr(csr & ~(kFlushToZero | kDenormalsAreZero));
+  }
+#endif
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
+  check_denormal_mode();
   CLI::App app{"dragsim: a deterministic 2D DEM simulator of a disk dragged through granular matter"};
   app.require_subcommand(1);
 

@@ -2,6 +2,7 @@
 // it to drive_run.
 #include "tools/src/run_command.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 #include <sstream>
@@ -11,6 +12,7 @@
 #include "tools/src/initial_state.hpp"
 #include "tools/src/run_driver.hpp"
 #include "tools/src/scene_setup.hpp"
+#include "tools/src/summary.hpp"
 
 namespace dragsim {
 namespace fs = std::filesystem;
@@ -22,7 +24,17 @@ void prepare_directory(const fs::path& out, bool force) {
   if (fs::exists(out) && !force)
     throw InputError("output directory " + out.string() + " exists; choose another or pass --force to overwrite");
   std::error_code ec;
-  if (fs::exists(out)) fs::remove_all(out, ec);  // --force: start clean, no stale checkpoints
+  if (fs::exists(out)) {
+    // --force replaces a dragsim run directory (or an empty one) and nothing else: never a
+    // directory of other files, the working directory or one above it.
+    const fs::path target = fs::weakly_canonical(out, ec), here = fs::weakly_canonical(fs::current_path(), ec);
+    const bool encloses_here = std::mismatch(target.begin(), target.end(), here.begin(), here.end()).first == target.end();
+    const bool run_dir = fs::exists(out / "run.json") || (fs::is_directory(out) && fs::is_empty(out));
+    if (encloses_here || !run_dir)
+      throw InputError("--force replaces only a dragsim run directory (one with run.json) or an empty one; " +
+                       out.string() + (encloses_here ? " is or contains the working directory" : " is neither"));
+    fs::remove_all(out, ec);  // start clean: no stale checkpoints or events
+  }
   fs::create_directories(out, ec);
   if (ec || !fs::is_directory(out))
     throw InputError("cannot create output directory " + out.string() + ": " +
@@ -77,7 +89,7 @@ const char* const kFixedByState[] = {"box.lx", "box.ly", "box.y_boundary", "grai
 
 int run_command(const RunOptions& options) {
   Scenario scenario = Scenario::from_file(options.scenario_path);
-  for (const std::string& o : options.overrides) scenario.apply_override(o);
+  scenario.apply_overrides(options.overrides);
   if (options.steps >= 0) scenario.set("run.steps", static_cast<std::int64_t>(options.steps));
   if (options.threads >= 1) scenario.set("run.threads", static_cast<std::int64_t>(options.threads));
   const Model model = scenario.model();
@@ -100,53 +112,96 @@ int run_command(const RunOptions& options) {
   return drive_run(sim, scenario, dir, record, DriverOptions{options.quiet, true, 0}, say);
 }
 
+// The scenario a resume continues with: the checkpoint's own physics (DIR/scenario.toml is
+// an editable copy), with the output settings and thread count of the file or command.
+Scenario resumed_scenario(const Checkpoint& ckpt, const Scenario& file, const fs::path& file_path,
+                          const fs::path& ckpt_path) {
+  Scenario stored;
+  stored.apply_text(ckpt.meta.scenario_toml, ckpt_path.string() + " (stored scenario)");
+  for (const std::string& key : Scenario::keys()) {
+    const bool free_to_change = key.rfind("output.", 0) == 0 || key == "run.threads" || key == "run.steps";
+    if (file.value_text(key) == stored.value_text(key)) continue;
+    if (!free_to_change)
+      throw ScenarioError(file_path.string() + " sets " + key + " = " + file.value_text(key) + " but the checkpoint " +
+                          ckpt_path.string() + " was run with " + stored.value_text(key) +
+                          "; a resume keeps the physics of its checkpoint (use dragsim branch to change it)");
+    if (file.has(key)) stored.apply_override(key + "=" + file.value_text(key));
+  }
+  return stored;
+}
+
 int resume_command(const ResumeOptions& options) {
   const RunDirectory dir(options.dir);
   if (!fs::is_directory(dir.root())) throw InputError("run directory " + options.dir + " does not exist");
   RunRecord record = dir.read_record();
   if (!fs::exists(dir.scenario())) throw InputError(dir.scenario().string() + " is missing");
-  Scenario scenario = Scenario::from_file(dir.scenario().string());
-  if (options.threads >= 1) scenario.set("run.threads", static_cast<std::int64_t>(options.threads));
+  const Scenario file_scenario = Scenario::from_file(dir.scenario().string());
   if (options.steps >= 0) record.target_step = options.steps;
-  const Model model = scenario.model();
-  const int threads = static_cast<int>(scenario.integer("run.threads"));
   Logger say(dir.log());
 
-  // The newest checkpoint that reads back whole; damaged ones are named and skipped.
+  // The newest checkpoint that reads back whole and restores to its own digest. Damaged
+  // ones are named and moved aside (*.damaged), so that nothing newer than the resume
+  // point is left for keep_checkpoints to mistake for the latest.
   auto all = dir.list_checkpoints();
   for (auto it = all.rbegin(); it != all.rend(); ++it) {
+    const fs::path& path = it->second;
+    auto set_aside = [&](const std::string& why) {
+      say("skipping a damaged checkpoint: " + why + " (moved to " + path.string() + ".damaged)");
+      std::error_code ec;
+      fs::rename(path, path.string() + ".damaged", ec);
+    };
     Checkpoint ckpt;
     try {
-      ckpt = read_checkpoint(it->second.string());
+      ckpt = read_checkpoint(path.string());
     } catch (const CheckpointError& e) {
-      say(std::string("skipping a damaged checkpoint: ") + e.what());
+      set_aside(e.what());
       continue;
     }
+    Scenario scenario = resumed_scenario(ckpt, file_scenario, dir.scenario(), path);
+    if (options.threads >= 1) scenario.set("run.threads", static_cast<std::int64_t>(options.threads));
+    const int threads = static_cast<int>(scenario.integer("run.threads"));
     if (ckpt.meta.fingerprint != build_fingerprint())
-      say("warning: " + it->second.string() + " was written by another build (" + ckpt.meta.fingerprint +
+      say("warning: " + path.string() + " was written by another build (" + ckpt.meta.fingerprint +
           "); this build (" + build_fingerprint() + ") may not continue it bitwise");
-    if (ckpt.meta.step >= record.target_step) {
-      say("the run is already finished: checkpoint at step " + std::to_string(ckpt.meta.step) + " reaches the target " +
-          std::to_string(record.target_step) + "; nothing to do");
+    const long step = ckpt.meta.step;
+    const std::uint64_t digest = ckpt.meta.state_digest, events_offset = ckpt.meta.events_offset;
+    Simulation sim = [&] {
+      try {
+        return Simulation::restore(scenario.model(), std::move(ckpt.state), ckpt.meta.has_tracer, threads);
+      } catch (const std::invalid_argument& e) {
+        throw CheckpointError(path.string() + " does not restore: " + e.what());
+      }
+    }();
+    if (sim.state_digest() != digest) {
+      set_aside("it restores to digest " + hex_digest(sim.state_digest()) + ", not its recorded " + hex_digest(digest));
+      continue;
+    }
+    if (step >= record.target_step) {
+      if (fs::exists(dir.summary())) {
+        say("the run is already finished: checkpoint at step " + std::to_string(step) + " reaches the target " +
+            std::to_string(record.target_step) + "; nothing to do");
+        return 0;
+      }
+      say("the run reached its target (step " + std::to_string(step) + ") but has no summary; writing it");
+      say(write_summary(sim, scenario, dir, record, LoopStats{}));
       return 0;
     }
     dir.write_record(record);
-    say("resuming from " + it->second.string() + " (step " + std::to_string(ckpt.meta.step) + ", digest " +
-        hex_digest(ckpt.meta.state_digest) + ") to step " + std::to_string(record.target_step));
-    Simulation sim = Simulation::restore(model, std::move(ckpt.state), ckpt.meta.has_tracer, threads);
-    if (sim.state_digest() != ckpt.meta.state_digest)
-      throw RunFailure("checkpoint " + it->second.string() + " restores to digest " + hex_digest(sim.state_digest()) +
-                       ", not its recorded " + hex_digest(ckpt.meta.state_digest));
-    return drive_run(sim, scenario, dir, record, DriverOptions{options.quiet, false, ckpt.meta.events_offset}, say);
+    say("resuming from " + path.string() + " (step " + std::to_string(step) + ", digest " + hex_digest(digest) +
+        ") to step " + std::to_string(record.target_step));
+    return drive_run(sim, scenario, dir, record, DriverOptions{options.quiet, false, events_offset}, say);
   }
   if (!record.branched_from.empty())
     throw InputError("no usable checkpoint in " + dir.checkpoints().string() +
                      " and this run is a branch: run the branch command again");
   say("no usable checkpoint: starting again from step 0");
+  Scenario scenario = file_scenario;
+  if (options.threads >= 1) scenario.set("run.threads", static_cast<std::int64_t>(options.threads));
+  const Model model = scenario.model();
   dir.write_record(record);
   SceneSetup setup = build_scene(scenario, record.initial_file);
   announce(say, setup, model, !record.initial_file.empty());
-  Simulation sim(model, std::move(setup.bodies), setup.has_tracer, threads);
+  Simulation sim(model, std::move(setup.bodies), setup.has_tracer, static_cast<int>(scenario.integer("run.threads")));
   return drive_run(sim, scenario, dir, record, DriverOptions{options.quiet, true, 0}, say);
 }
 
@@ -160,7 +215,7 @@ int branch_command(const BranchOptions& options) {
   Scenario saved;
   saved.apply_text(ckpt.meta.scenario_toml, options.checkpoint + " (stored scenario)");
   Scenario scenario = saved;
-  for (const std::string& o : options.overrides) scenario.apply_override(o);
+  scenario.apply_overrides(options.overrides);
   for (const char* key : kFixedByState)
     if (scenario.value_text(key) != saved.value_text(key))
       throw ScenarioError(std::string("a branch cannot change ") + key + " (from " + saved.value_text(key) + " to " +
@@ -184,7 +239,7 @@ int branch_command(const BranchOptions& options) {
       record.branched_digest + ") for " + std::to_string(steps) + " steps");
   Simulation sim = Simulation::restore(model, std::move(ckpt.state), ckpt.meta.has_tracer,
                                        static_cast<int>(scenario.integer("run.threads")));
-  return drive_run(sim, scenario, dir, record, DriverOptions{options.quiet, true, 0}, say);
+  return drive_run(sim, scenario, dir, record, DriverOptions{options.quiet, true, 0, true}, say);
 }
 
 }  // namespace dragsim

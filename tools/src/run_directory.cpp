@@ -66,6 +66,13 @@ void write_file_atomically(const fs::path& path, const std::string& text) {
     ::unlink(tmp.c_str());
     throw RunFailure("cannot rename " + tmp.string() + ": " + std::strerror(err));
   }
+  // The rename itself is durable only once the directory is synced.
+  const fs::path parent = path.has_parent_path() ? path.parent_path() : fs::path(".");
+  const int dir_fd = ::open(parent.c_str(), O_RDONLY | O_DIRECTORY);
+  if (dir_fd >= 0) {
+    ::fsync(dir_fd);
+    ::close(dir_fd);
+  }
 }
 
 void RunDirectory::write_record(const RunRecord& r) const {

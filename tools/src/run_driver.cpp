@@ -129,10 +129,8 @@ class Outputs {
         keep_(scenario.integer("output.keep_checkpoints")),
         digest_every_(scenario.integer("output.digest_every")),
         chain_every_(scenario.integer("output.force_chain_every")),
-        scenario_text_(scenario.to_toml()), fingerprint_(build_fingerprint()) {
-    if (keep_ == 1)
-      throw ScenarioError("output.keep_checkpoints = 1 would delete the previous checkpoint before the new one is "
-                          "safe; use 0 (all) or at least 2");
+        scenario_text_(scenario.to_toml()), fingerprint_(build_fingerprint()),
+        restored_start_(options.restored_start) {
     fs::create_directories(dir.checkpoints());
     if (scenario.boolean("output.events")) {
       fs::create_directories(dir.events().parent_path());
@@ -149,7 +147,11 @@ class Outputs {
   void observe(bool start) {
     const long step = sim_.step_count();
     if (events_) {
-      sim_.contact_changes(changes_);
+      // A stream opens with every contact that exists at its first step.
+      if (start)
+        sim_.current_contacts(changes_);
+      else
+        sim_.contact_changes(changes_);
       for (const ContactChange& c : changes_) {
         if (c.begin)
           events_->add(ContactBegin{step, c.first, c.second});
@@ -157,7 +159,10 @@ class Outputs {
           events_->add(ContactEnd{step, c.first, c.second});
       }
     }
-    if (step % sample_every_ == 0 || start) {
+    // A restored start has no force evaluation of its own (wall and plate forces, chains):
+    // its first sample and frame come with its first step.
+    const bool stepped = !(start && restored_start_);
+    if (stepped && (step % sample_every_ == 0 || start)) {
       const TracerRow row = sample(sim_);
       tracer_.append(row);
       last_row_ = row;
@@ -166,7 +171,7 @@ class Outputs {
                                        row.fy_contact, row.omega});
     }
     if (events_ && (step % digest_every_ == 0 || start)) events_->add(DigestEvent{step, sim_.state_digest()});
-    if (events_ && chain_every_ > 0 && step % chain_every_ == 0) {
+    if (events_ && stepped && chain_every_ > 0 && step % chain_every_ == 0) {
       sim_.force_chain(chain_);
       ForceChainFrame frame{step, {}, {}, {}, {}};
       for (const ChainContact& c : chain_) {
@@ -214,9 +219,10 @@ class Outputs {
       throw RunFailure(e.what());
     }
     last_checkpoint_ = step;
-    if (keep_ >= 2) {
+    if (keep_ >= 2) {  // the oldest go; never this one
       auto all = dir_.list_checkpoints();
-      for (std::size_t k = 0; k + keep_ < all.size(); ++k) fs::remove(all[k].second);
+      for (std::size_t k = 0; k + keep_ < all.size(); ++k)
+        if (all[k].first != step) fs::remove(all[k].second);
     }
   }
 
@@ -241,6 +247,7 @@ class Outputs {
   TracerRow last_row_{};
   long last_checkpoint_ = -1;
   double compression_ratio_ = NAN;
+  bool restored_start_;
 };
 
 }  // namespace

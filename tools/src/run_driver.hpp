@@ -16,6 +16,7 @@ struct DriverOptions {
   bool quiet = false;
   bool fresh = true;                 // a new run: write the start checkpoint and step events
   std::uint64_t events_offset = 0;   // resume: cut the event stream back to this
+  bool restored_start = false;       // a branch: the start state was restored, not stepped
 };
 
 // Messages go to log.txt and stderr (--quiet only silences the progress line).

@@ -67,7 +67,7 @@ const std::vector<KeySpec>& schema() {
       {"plate.mu", Kind::real, 0.0, 0, inf, false, false, {}, false, "bottom-plate Coulomb friction mu"},
       {"plate.g", Kind::real, 0.002, 0, inf, true, false, {}, false, "gravity, k_n = 500 m g / d"},
       {"run.dt", Kind::real, 0.002, 0, inf, true, false, {}, false, "time step, tau"},
-      {"run.steps", Kind::integer, std::int64_t{100000}, 1, 1e15, false, false, {}, false, "steps to run"},
+      {"run.steps", Kind::integer, std::int64_t{100000}, 0, 1e15, false, false, {}, false, "steps to run (0: just make the start state and its checkpoint)"},
       {"run.seed", Kind::integer, std::int64_t{1}, 0, 9.2e18, false, false, {}, false, "packing seed"},
       {"run.skin", Kind::real, 0.2, 0, inf, true, false, {}, false, "Verlet skin, d (speed only, never results)"},
       {"run.threads", Kind::integer, std::int64_t{1}, 1, 1024, false, false, {}, false,
@@ -209,6 +209,9 @@ void Scenario::validate(const std::string& key, const ScenarioValue& v) const {
     throw ScenarioError(key + " = \"" + s + "\" is not one of " + list);
   }
   if (spec->kind == Kind::boolean) return;
+  if (key == "output.keep_checkpoints" && std::get<std::int64_t>(v) == 1)
+    throw ScenarioError("output.keep_checkpoints = 1 would delete the previous checkpoint before the new one is "
+                        "safe; use 0 (keep all) or at least 2");
   const double x = spec->kind == Kind::real ? std::get<double>(v) : static_cast<double>(std::get<std::int64_t>(v));
   const bool low_ok = spec->open_low ? x > spec->low : x >= spec->low;
   const bool high_ok = spec->open_high ? x < spec->high : x <= spec->high;
@@ -234,6 +237,20 @@ void Scenario::apply_layer(const std::map<std::string, ScenarioValue>& layer, co
   if (layer.count("contact.eta_n") && layer.count("contact.restitution"))
     throw ScenarioError(origin + ": set contact.eta_n or contact.restitution, not both");
   for (const auto& [key, value] : layer) set(key, value);
+}
+
+void Scenario::apply_overrides(const std::vector<std::string>& assignments) {
+  // One command line is one layer: eta_n and restitution together are refused, as in a file.
+  std::map<std::string, ScenarioValue> layer;
+  for (const std::string& a : assignments) {
+    const auto eq = a.find('=');
+    if (eq == std::string::npos || eq == 0) throw ScenarioError("--set '" + a + "': expected section.key=value");
+    const std::string key = a.substr(0, eq);
+    const KeySpec* spec = find_spec(key);
+    if (!spec) throw ScenarioError("--set: unknown scenario key '" + key + "'" + known_keys_hint(key));
+    layer[key] = from_text(a.substr(eq + 1), *spec);
+  }
+  apply_layer(layer, "--set");
 }
 
 void Scenario::apply_override(const std::string& assignment) {

@@ -30,6 +30,7 @@ class Scenario {
   void apply_file(const std::string& path);                  // one layer; may `extends`
   void apply_text(const std::string& toml, const std::string& origin);  // a stored scenario
   void apply_override(const std::string& assignment);        // "section.key=value"
+  void apply_overrides(const std::vector<std::string>& assignments);  // one --set layer
   void set(const std::string& key, const ScenarioValue& v);  // "section.key", typed
 
   double real(const std::string& key) const;

@@ -1,5 +1,7 @@
 #include "tools/src/scene_setup.hpp"
 
+#include <omp.h>
+
 #include <chrono>
 #include <cmath>
 
@@ -23,6 +25,9 @@ SceneSetup build_scene(const Scenario& scenario, const std::string& initial_file
   const auto start = std::chrono::steady_clock::now();
   if (initial_file.empty()) {
     const PackingRequest request = scenario.packing_request();
+    // The packing uses the run's thread count (its result never depends on it), so a
+    // sweep of one-thread runs does not oversubscribe the machine.
+    omp_set_num_threads(static_cast<int>(scenario.integer("run.threads")));
     Packing p = make_packing(request);
     grains.x = std::move(p.x);
     grains.y = std::move(p.y);
