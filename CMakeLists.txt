@@ -15,6 +15,14 @@ if(CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64")
   add_compile_options(-msse2 -mfpmath=sse)
 endif()
 
+# libFuzzer harnesses for the file readers (tests/fuzz/), clang only; everything is then
+# instrumented for coverage and built with the address and UB sanitizers.
+option(DRAGSIM_FUZZ "Build the libFuzzer harnesses for the file readers (clang only)" OFF)
+if(DRAGSIM_FUZZ)
+  add_compile_options(-fsanitize=fuzzer-no-link,address,undefined)
+  add_link_options(-fsanitize=address,undefined)
+endif()
+
 find_package(OpenMP REQUIRED COMPONENTS CXX)
 find_package(Eigen3 REQUIRED NO_MODULE)
 find_package(tomlplusplus REQUIRED)

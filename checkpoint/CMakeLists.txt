@@ -56,3 +56,12 @@ set_target_properties(h5zstd_plugin PROPERTIES OUTPUT_NAME h5zstd PREFIX "lib"
 install(TARGETS h5zstd_plugin LIBRARY DESTINATION lib/hdf5/plugin)
 # Tests that run h5py or h5dump need the plugin built.
 add_dependencies(dragsim_checkpoint h5zstd_plugin)
+
+# -DDRAGSIM_FUZZ=ON under clang: a libFuzzer harness for the checkpoint reader, e.g.
+# build-fuzz/checkpoint/fuzz_checkpoint -max_total_time=60 CORPUS_DIR
+if(DRAGSIM_FUZZ)
+  add_executable(fuzz_checkpoint ${CMAKE_SOURCE_DIR}/tests/fuzz/fuzz_checkpoint.cpp)
+  target_compile_options(fuzz_checkpoint PRIVATE -g -fsanitize=fuzzer,address,undefined)
+  target_link_options(fuzz_checkpoint PRIVATE -fsanitize=fuzzer,address,undefined)
+  target_link_libraries(fuzz_checkpoint PRIVATE dragsim_checkpoint)
+endif()

@@ -18,7 +18,7 @@ target_link_libraries(dragsim_replay PUBLIC CapnProto::capnp dragsim_zstd)
 
 # CC=clang-14 CXX=clang++-14 cmake -B build-fuzz -DDRAGSIM_FUZZ=ON -DBUILD_TESTING=OFF, then
 # build-fuzz/replay/fuzz_event_stream -max_total_time=60 CORPUS_DIR
-option(DRAGSIM_FUZZ "Build the libFuzzer harness for the event-stream reader (clang only)" OFF)
+# DRAGSIM_FUZZ is declared in the top-level CMakeLists.txt.
 if(DRAGSIM_FUZZ)
   if(NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")
     message(FATAL_ERROR "DRAGSIM_FUZZ needs clang (libFuzzer); configure with CXX=clang++-14")
