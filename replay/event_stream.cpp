@@ -22,6 +22,7 @@
 #include <zstd_errors.h>
 
 #include <algorithm>
+#include <functional>
 #include <bit>
 #include <cerrno>
 #include <cstdio>
@@ -405,7 +406,8 @@ EventWriter::EventWriter(const std::string& path, const std::string& fingerprint
     // Resume: the cut must land on a frame end at or after the header, or the appended frames
     // would follow half a frame. The existing header (and its fingerprint) is kept; checking
     // that the build matches is the checkpoint's job.
-    StreamContents existing = read_event_stream(path);
+    // Only the frame boundaries matter here: events are checked and dropped, not kept.
+    StreamContents existing = scan_event_stream(path, [](Event&&) {});
     const bool has_header = existing.frame_ends.size() >= 2;
     const bool boundary = std::find(existing.frame_ends.begin(), existing.frame_ends.end(), resume_offset) !=
                           existing.frame_ends.end();
@@ -472,6 +474,13 @@ std::size_t EventWriter::buffered() const { return impl_->pending_events; }
 // ---- reader -----------------------------------------------------------------------------
 
 StreamContents read_event_stream(const std::string& path) {
+  std::vector<Event> events;
+  StreamContents c = scan_event_stream(path, [&](Event&& e) { events.push_back(std::move(e)); });
+  c.events = std::move(events);
+  return c;
+}
+
+StreamContents scan_event_stream(const std::string& path, const std::function<void(Event&&)>& sink) {
   const std::vector<unsigned char> data = read_whole_file(path);
   StreamContents c;
   c.file_bytes = data.size();
@@ -547,7 +556,7 @@ StreamContents read_event_stream(const std::string& path) {
         });
     if (!problem.empty())
       return stop(StreamTail::corrupt, "corrupt frame at byte " + std::to_string(pos) + ": " + problem);
-    c.events.insert(c.events.end(), std::make_move_iterator(events.begin()), std::make_move_iterator(events.end()));
+    for (Event& e : events) sink(std::move(e));  // only whole, valid frames reach the sink
     c.frame_ends.push_back(frame.end);
     c.valid_bytes = frame.end;
     pos = frame.end;

@@ -4,6 +4,7 @@
 // that contents are equal, not file bytes.
 #pragma once
 #include <cstdint>
+#include <functional>
 #include <stdexcept>
 #include <string>
 #include <variant>
@@ -76,6 +77,10 @@ struct StreamContents {
 // Never throws on damaged content (that is reported in `tail`); throws EventStreamError
 // only when the file cannot be opened or is not an event stream at all.
 StreamContents read_event_stream(const std::string& path);
+
+// The same, handing each event of the valid prefix to `sink` instead of keeping it (the
+// returned `events` stays empty), so that long streams are checked in bounded memory.
+StreamContents scan_event_stream(const std::string& path, const std::function<void(Event&&)>& sink);
 
 // True when the file starts with the stream's magic (a zstd skippable frame of ours).
 bool is_event_stream_file(const std::string& path);

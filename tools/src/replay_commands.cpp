@@ -38,9 +38,9 @@ Simulation restore_checkpoint(const Checkpoint& ckpt, const std::string& origin,
 std::map<long, std::uint64_t> stream_digests(const RunDirectory& dir, std::string& note) {
   std::map<long, std::uint64_t> digests;
   if (!fs::exists(dir.events())) return digests;
-  const StreamContents s = read_event_stream(dir.events().string());
-  for (const Event& e : s.events)
+  const StreamContents s = scan_event_stream(dir.events().string(), [&](Event&& e) {
     if (auto d = std::get_if<DigestEvent>(&e)) digests[d->step] = d->digest;
+  });
   if (s.tail != StreamTail::clean) note = "event stream tail: " + s.problem;
   return digests;
 }
@@ -159,11 +159,11 @@ int inspect_command(const std::string& path) {
     return 0;
   }
   if (is_event_stream_file(path)) {
-    const StreamContents s = read_event_stream(path);
-    long first = -1, last = -1, begins = 0, ends = 0, samples = 0, digests = 0, chains = 0;
+    long first = -1, last = -1, begins = 0, ends = 0, samples = 0, digests = 0, chains = 0, count = 0;
     std::uint64_t last_digest = 0;
     long last_digest_step = -1;
-    for (const Event& e : s.events) {
+    const StreamContents s = scan_event_stream(path, [&](Event&& e) {
+      ++count;
       const long step = std::visit([](const auto& ev) { return static_cast<long>(ev.step); }, e);
       if (first < 0) first = step;
       last = step;
@@ -176,13 +176,13 @@ int inspect_command(const std::string& path) {
         last_digest = d->digest;
         last_digest_step = d->step;
       }
-    }
+    });
     std::printf("dragsim event stream %s\n  fingerprint: %s\n  steps:       %ld .. %ld\n  frames:      %zu, %llu of "
                 "%llu bytes valid\n  events:      %zu (contact begin %ld, end %ld, tracer samples %ld, digests %ld, "
                 "force chains %ld)\n  last digest: %s at step %ld\n  tail:        %s\n",
                 path.c_str(), s.fingerprint.c_str(), first, last, s.frame_ends.size(),
                 static_cast<unsigned long long>(s.valid_bytes), static_cast<unsigned long long>(s.file_bytes),
-                s.events.size(), begins, ends, samples, digests, chains, hex_digest(last_digest).c_str(),
+                static_cast<std::size_t>(count), begins, ends, samples, digests, chains, hex_digest(last_digest).c_str(),
                 last_digest_step,
                 s.tail == StreamTail::clean ? "clean" : (s.tail == StreamTail::truncated ? "TRUNCATED: " : "CORRUPT: "));
     if (s.tail != StreamTail::clean) std::printf("               %s\n", s.problem.c_str());
