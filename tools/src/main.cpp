@@ -12,6 +12,7 @@
 #include "engine/packing.hpp"
 #include "replay/event_stream.hpp"
 #include "tools/src/initial_state.hpp"
+#include "tools/src/interop.hpp"
 #include "tools/src/replay_commands.hpp"
 #include "tools/src/run_command.hpp"
 #include "tools/src/scenario.hpp"
@@ -97,6 +98,21 @@ int main(int argc, char** argv) {
   CLI::App* inspect_cmd = app.add_subcommand("inspect", "show what a checkpoint or event stream holds");
   inspect_cmd->add_option("file", inspect_path, "checkpoint or event stream")->required();
 
+  std::string export_source, export_out, export_format;
+  long export_step = -1;
+  CLI::App* export_cmd = app.add_subcommand("export", "write a state as a LAMMPS data file, CSV or VTK");
+  export_cmd->add_option("source", export_source, "a checkpoint file, or a run directory with --step")->required();
+  export_cmd->add_option("--step", export_step, "replay the run directory to this step")->check(CLI::NonNegativeNumber);
+  export_cmd->add_option("--out", export_out, "output file (.data, .csv or .vtk)")->required();
+  export_cmd->add_option("--format", export_format, "lammps, csv or vtk (default: from the extension)");
+
+  std::string chains_dir;
+  long chains_step = 0;
+  CLI::App* chains_cmd = app.add_subcommand("chains", "rebuild the contact network (force chains) at any step");
+  chains_cmd->add_option("dir", chains_dir, "run directory")->required();
+  chains_cmd->add_option("--step", chains_step, "the step")->required()->check(CLI::NonNegativeNumber);
+  chains_cmd->add_option("--threads", tool_threads, "threads")->check(CLI::PositiveNumber);
+
   std::string resolve_path;
   std::vector<std::string> resolve_sets;
   CLI::App* resolve_cmd = app.add_subcommand("resolve", "print a scenario with every key resolved");
@@ -117,6 +133,8 @@ int main(int argc, char** argv) {
     if (*replay_cmd) return dragsim::replay_command(replay_dir, replay_step, replay_out, tool_threads);
     if (*audit_cmd) return dragsim::audit_command(audit_dir, tool_threads);
     if (*inspect_cmd) return dragsim::inspect_command(inspect_path);
+    if (*export_cmd) return dragsim::export_command(export_source, export_step, export_out, export_format);
+    if (*chains_cmd) return dragsim::chains_command(chains_dir, chains_step, tool_threads);
     if (*resolve_cmd) {
       dragsim::Scenario s = resolve_path.empty() ? dragsim::Scenario() : dragsim::Scenario::from_file(resolve_path);
       for (const std::string& o : resolve_sets) s.apply_override(o);
