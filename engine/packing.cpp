@@ -149,6 +149,25 @@ struct Disk {
   double x, y, radius, unused;
 };
 
+// The harmonic overlap force of one contact on a grain at separation (dx, dy) from its
+// partner, added to (fx, fy); `worst` keeps the largest overlap. Coincident centres push
+// along +x or -x by `side`, a fixed direction for each pair.
+inline void add_overlap_force(double dx, double dy, double contact, double side, double& fx, double& fy,
+                              double& worst) {
+  const double d2 = dx * dx + dy * dy;
+  if (d2 >= contact * contact) return;
+  const double d = std::sqrt(d2);
+  const double overlap = contact - d;
+  worst = std::max(worst, overlap);
+  if (d > 0.0) {
+    const double scale = overlap / d;
+    fx += scale * dx;
+    fy += scale * dy;
+  } else {
+    fx += side * overlap;
+  }
+}
+
 // Grains' state, spatially sorted once so that neighbours are close in memory.
 struct Grains {
   int count = 0;
@@ -301,19 +320,7 @@ void compute_forces(const Geometry& g, const NeighbourList& list, Grains& s, Blo
         const double dx = g.image_x(xi - dj.x);
         const double dy = g.image_y(yi - dj.y);
         const double contact = ri + dj.radius;
-        const double d2 = dx * dx + dy * dy;
-        if (d2 < contact * contact) {
-          const double d = std::sqrt(d2);
-          const double overlap = contact - d;
-          worst = std::max(worst, overlap);
-          if (d > 0.0) {
-            const double scale = overlap / d;
-            fx += scale * dx;
-            fy += scale * dy;
-          } else {
-            fx += (i < j) ? overlap : -overlap;  // coincident centres: any fixed direction
-          }
-        }
+        add_overlap_force(dx, dy, contact, (i < j) ? 1.0 : -1.0, fx, fy, worst);
       }
       if (g.walls) {
         const double below = ri - yi;
@@ -331,19 +338,7 @@ void compute_forces(const Geometry& g, const NeighbourList& list, Grains& s, Blo
         const double dx = g.image_x(xi - g.tracer_x);
         const double dy = g.image_y(yi - g.tracer_y);
         const double contact = ri + g.tracer_radius;
-        const double d2 = dx * dx + dy * dy;
-        if (d2 < contact * contact) {
-          const double d = std::sqrt(d2);
-          const double overlap = contact - d;
-          worst = std::max(worst, overlap);
-          if (d > 0.0) {
-            const double scale = overlap / d;
-            fx += scale * dx;
-            fy += scale * dy;
-          } else {
-            fx += overlap;
-          }
-        }
+        add_overlap_force(dx, dy, contact, 1.0, fx, fy, worst);
       }
       s.fx[i] = fx;
       s.fy[i] = fy;

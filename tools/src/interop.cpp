@@ -16,6 +16,7 @@
 #include "checkpoint/checkpoint.hpp"
 #include "engine/simulation.hpp"
 #include "tools/src/initial_state.hpp"
+#include "tools/src/replay_commands.hpp"
 #include "tools/src/run_command.hpp"
 #include "tools/src/run_directory.hpp"
 #include "tools/src/run_driver.hpp"
@@ -31,41 +32,26 @@ struct LoadedState {
   std::string origin;  // which checkpoint, replayed to which step
 };
 
-Checkpoint read_or_input_error(const fs::path& path) {
-  try {
-    return read_checkpoint(path.string());
-  } catch (const CheckpointError& e) {
-    throw InputError(e.what());
-  }
-}
-
-// A state from a checkpoint file, or from a run directory replayed to `step`. With
-// `stepped`, the replay starts strictly before `step`, so that the per-pair forces of the
-// last evaluation exist (a restored state has none until it steps).
+// A state from a checkpoint file, or from a run directory replayed to `step` (see replay_to).
 LoadedState load_state(const std::string& source, long step, int threads, bool stepped) {
-  fs::path chosen;
+  LoadedState loaded;
   if (fs::is_directory(source)) {
     if (step < 0) throw InputError(source + " is a run directory: say which state with --step");
-    for (const auto& [s, path] : RunDirectory(source).list_checkpoints())
-      if (stepped ? s < step : s <= step) chosen = path;
-    if (chosen.empty())
-      throw InputError("no checkpoint " + std::string(stepped ? "before" : "at or before") + " step " +
-                       std::to_string(step) + " in " + source + (stepped ? " (forces need at least one step replayed)" : ""));
-  } else {
-    if (!fs::exists(source)) throw InputError(source + " does not exist");
-    if (stepped) throw InputError(source + ": force chains need a run directory to replay from");
-    chosen = source;
+    ReplayedState r = replay_to(source, step, threads, stepped);
+    loaded.origin = r.from_path + (step != r.from_meta.step ? " replayed to step " + std::to_string(step) : "");
+    loaded.sim.emplace(std::move(r.sim));
+    return loaded;
   }
-  const Checkpoint ckpt = read_or_input_error(chosen);
+  if (!fs::exists(source)) throw InputError(source + " does not exist");
+  if (stepped) throw InputError(source + ": force chains need a run directory to replay from");
+  const Checkpoint ckpt = read_checkpoint_or_input_error(source);
+  if (step >= 0 && step != ckpt.meta.step)
+    throw InputError(source + " holds step " + std::to_string(ckpt.meta.step) + ", not " + std::to_string(step) +
+                     ": give the run directory to replay to another step");
   Scenario scenario;
-  scenario.apply_text(ckpt.meta.scenario_toml, chosen.string() + " (stored scenario)");
-  LoadedState loaded;
+  scenario.apply_text(ckpt.meta.scenario_toml, source + " (stored scenario)");
   loaded.sim.emplace(Simulation::restore(scenario.model(), ckpt.state, ckpt.meta.has_tracer, threads));
-  if (step >= 0 && step < loaded.sim->step_count())
-    throw InputError(chosen.string() + " holds step " + std::to_string(loaded.sim->step_count()) + ", after step " +
-                     std::to_string(step));
-  if (step >= 0) loaded.sim->run(step - loaded.sim->step_count());
-  loaded.origin = chosen.string() + (step >= 0 && step != ckpt.meta.step ? " replayed to step " + std::to_string(step) : "");
+  loaded.origin = source;
   return loaded;
 }
 

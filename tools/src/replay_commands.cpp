@@ -20,14 +20,6 @@ namespace fs = std::filesystem;
 
 namespace {
 
-Checkpoint read_or_input_error(const fs::path& path) {
-  try {
-    return read_checkpoint(path.string());
-  } catch (const CheckpointError& e) {
-    throw InputError(e.what());
-  }
-}
-
 Simulation restore_checkpoint(const Checkpoint& ckpt, const std::string& origin, int threads) {
   Scenario scenario;
   scenario.apply_text(ckpt.meta.scenario_toml, origin + " (stored scenario)");
@@ -47,33 +39,48 @@ std::map<long, std::uint64_t> stream_digests(const RunDirectory& dir, std::strin
 
 }  // namespace
 
-int replay_command(const std::string& dir_path, long step, const std::string& out, int threads) {
+Checkpoint read_checkpoint_or_input_error(const std::string& path) {
+  try {
+    return read_checkpoint(path);
+  } catch (const CheckpointError& e) {
+    throw InputError(e.what());
+  }
+}
+
+ReplayedState replay_to(const std::string& dir_path, long step, int threads, bool stepped) {
   const RunDirectory dir(dir_path);
   if (!fs::is_directory(dir.root())) throw InputError("run directory " + dir_path + " does not exist");
-  const auto all = dir.list_checkpoints();
-  const fs::path* chosen = nullptr;
-  for (const auto& [s, path] : all)
-    if (s <= step) chosen = &path;
-  if (!chosen) throw InputError("no checkpoint at or before step " + std::to_string(step) + " in " + dir.checkpoints().string());
-  const Checkpoint ckpt = read_or_input_error(*chosen);
+  fs::path chosen;
+  for (const auto& [s, path] : dir.list_checkpoints())
+    if (stepped ? s < step : s <= step) chosen = path;
+  if (chosen.empty())
+    throw InputError("no checkpoint " + std::string(stepped ? "before" : "at or before") + " step " +
+                     std::to_string(step) + " in " + dir.checkpoints().string() +
+                     (stepped ? " (forces need at least one replayed step)" : ""));
+  const Checkpoint ckpt = read_checkpoint_or_input_error(chosen.string());
   if (ckpt.meta.fingerprint != build_fingerprint())
     std::fprintf(stderr, "warning: %s was written by another build (%s); this build (%s) may not replay it bitwise\n",
-                 chosen->c_str(), ckpt.meta.fingerprint.c_str(), build_fingerprint().c_str());
-  Simulation sim = restore_checkpoint(ckpt, chosen->string(), threads);
-  sim.run(step - sim.step_count());
-  CheckpointMeta meta = ckpt.meta;
-  meta.step = sim.step_count();
-  meta.state_digest = sim.state_digest();
+                 chosen.c_str(), ckpt.meta.fingerprint.c_str(), build_fingerprint().c_str());
+  ReplayedState r{restore_checkpoint(ckpt, chosen.string(), threads), ckpt.meta, chosen.string()};
+  r.sim.run(step - r.sim.step_count());
+  return r;
+}
+
+int replay_command(const std::string& dir_path, long step, const std::string& out, int threads) {
+  ReplayedState r = replay_to(dir_path, step, threads);
+  CheckpointMeta meta = r.from_meta;
+  meta.step = r.sim.step_count();
+  meta.state_digest = r.sim.state_digest();
   meta.fingerprint = build_fingerprint();
   meta.events_offset = 0;
-  meta.provenance = "{\"replayed_from\": \"" + fs::absolute(*chosen).string() + "\"}";
+  meta.provenance = "{\"replayed_from\": \"" + fs::absolute(r.from_path).string() + "\"}";
   try {
-    write_checkpoint(out, sim.snapshot(), meta);
+    write_checkpoint(out, r.sim.snapshot(), meta);
   } catch (const CheckpointError& e) {
     throw RunFailure(e.what());
   }
-  std::printf("replayed %s from step %ld to %ld: digest %s, written to %s\n", dir_path.c_str(), ckpt.meta.step,
-              sim.step_count(), hex_digest(sim.state_digest()).c_str(), out.c_str());
+  std::printf("replayed %s from step %ld to %ld: digest %s, written to %s\n", dir_path.c_str(), r.from_meta.step,
+              r.sim.step_count(), hex_digest(r.sim.state_digest()).c_str(), out.c_str());
   return 0;
 }
 
@@ -109,7 +116,7 @@ int audit_command(const std::string& dir_path, int threads) {
   }
   long checked_digests = 0;
   for (std::size_t k = 0; k < all.size(); ++k) {
-    const Checkpoint ckpt = read_or_input_error(all[k].second);
+    const Checkpoint ckpt = read_checkpoint_or_input_error(all[k].second);
     Simulation sim = restore_checkpoint(ckpt, all[k].second.string(), threads);
     if (sim.state_digest() != ckpt.meta.state_digest) {
       std::printf("audit: DIVERGED at step %ld: checkpoint %s restores to digest %s, not its recorded %s\n",
@@ -147,7 +154,7 @@ int audit_command(const std::string& dir_path, int threads) {
 int inspect_command(const std::string& path) {
   if (!fs::exists(path)) throw InputError(path + " does not exist");
   if (is_checkpoint_file(path)) {
-    const Checkpoint ckpt = read_or_input_error(path);
+    const Checkpoint ckpt = read_checkpoint_or_input_error(path);
     std::printf("dragsim checkpoint %s\n  step:        %ld\n  digest:      %s\n  bodies:      %zu\n"
                 "  springs:     %zu\n  tracer:      %s\n  fingerprint: %s\n  this build:  %s%s\n"
                 "  events at:   byte %llu\n  provenance:  %s\n",

@@ -10,6 +10,7 @@
 #include "checkpoint/checkpoint.hpp"
 #include "engine/simulation.hpp"
 #include "tools/src/initial_state.hpp"
+#include "tools/src/replay_commands.hpp"
 #include "tools/src/run_driver.hpp"
 #include "tools/src/scene_setup.hpp"
 #include "tools/src/summary.hpp"
@@ -206,12 +207,7 @@ int resume_command(const ResumeOptions& options) {
 }
 
 int branch_command(const BranchOptions& options) {
-  Checkpoint ckpt;
-  try {
-    ckpt = read_checkpoint(options.checkpoint);
-  } catch (const CheckpointError& e) {
-    throw InputError(e.what());
-  }
+  Checkpoint ckpt = read_checkpoint_or_input_error(options.checkpoint);
   Scenario saved;
   saved.apply_text(ckpt.meta.scenario_toml, options.checkpoint + " (stored scenario)");
   Scenario scenario = saved;
