@@ -53,7 +53,8 @@ constexpr std::size_t kUserBlock = 512;  // seal() checks that the HDF5 superblo
 void seal(std::vector<unsigned char>& image);  // fills bytes [0, 512): magic, length, checksums
 // Writes path.tmp, fsyncs, renames over path, fsyncs the folder; removes path.tmp on failure.
 std::uint64_t write_durably(const std::string& path, const std::vector<unsigned char>& image);
-void verify(const std::string& path);  // throws CheckpointError on any mismatch
+// The file's bytes, after every check passed; throws CheckpointError on any mismatch.
+std::vector<unsigned char> load_verified(const std::string& path);
 }  // namespace envelope
 
 namespace {
@@ -420,10 +421,17 @@ EngineState read_state(hid_t file) {
 template <class Result, class Read>
 Result read_verified(const std::string& path, Read read) {
   init_hdf5();
-  envelope::verify(path);
+  const std::vector<unsigned char> bytes = envelope::load_verified(path);
   try {
+    // libhdf5 opens the verified bytes from memory (core driver), never the file again.
     H5Id fapl(H5Pcreate(H5P_FILE_ACCESS), H5Pclose, "cannot create a file access property list");
-    H5Id file(H5Fopen(path.c_str(), H5F_ACC_RDONLY, fapl), H5Fclose, "libhdf5 cannot open checkpoint " + path);
+    check(H5Pset_fapl_core(fapl, 1 << 16, 0), "cannot select the in-memory driver");
+    check(H5Pset_file_image(fapl, const_cast<unsigned char*>(bytes.data()), bytes.size()),
+          "cannot hand the checkpoint image to libhdf5");
+    // The core driver refuses a name that exists on disk when it is given an image: the
+    // name is only a label here.
+    const std::string label = path + " (verified image in memory)";
+    H5Id file(H5Fopen(label.c_str(), H5F_ACC_RDONLY, fapl), H5Fclose, "libhdf5 cannot open checkpoint " + path);
     return read(static_cast<hid_t>(file));
   } catch (const CheckpointError& e) {
     throw CheckpointError("checkpoint " + path + ": " + e.what());

@@ -130,19 +130,6 @@ bool read_at(int fd, unsigned char* p, std::size_t n, off_t offset) {
   return true;
 }
 
-// XXH64 of bytes [from, to) of an open file.
-std::uint64_t hash_range(int fd, off_t from, off_t to, const std::string& path) {
-  Xxh64 h;
-  std::vector<unsigned char> buf(1 << 20);
-  for (off_t at = from; at < to;) {
-    const std::size_t n = static_cast<std::size_t>(std::min<off_t>(to - at, static_cast<off_t>(buf.size())));
-    if (!read_at(fd, buf.data(), n, at)) fail_errno("cannot read checkpoint", path);
-    h.update(buf.data(), n);
-    at += static_cast<off_t>(n);
-  }
-  return h.digest();
-}
-
 std::uint64_t header_checksum(std::array<unsigned char, kUserBlock> header) {
   std::memset(header.data() + kHeaderChecksumOffset, 0, 8);
   Xxh64 h;
@@ -154,8 +141,10 @@ std::uint64_t header_checksum(std::array<unsigned char, kUserBlock> header) {
 
 namespace envelope {
 
-// Checks magic, version, length and both checksums, without libhdf5. Throws on mismatch.
-void verify(const std::string& path) {
+// Reads the whole file once and checks magic, version, length and both checksums on those
+// bytes, without libhdf5. Returns the verified bytes, so that libhdf5 opens exactly what
+// was checked (never the file again, which could have been replaced meanwhile).
+std::vector<unsigned char> load_verified(const std::string& path) {
   Fd f;
   f.fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
   if (f.fd < 0) fail_errno("cannot open checkpoint", path);
@@ -163,10 +152,17 @@ void verify(const std::string& path) {
   if (::fstat(f.fd, &st) != 0) fail_errno("cannot stat checkpoint", path);
   const auto size = static_cast<std::uint64_t>(st.st_size);
   if (size == 0) throw CheckpointError("checkpoint " + path + " is empty (truncated, or not a dragsim checkpoint)");
+  std::vector<unsigned char> bytes;
+  try {
+    bytes.resize(static_cast<std::size_t>(size));
+  } catch (const std::bad_alloc&) {
+    throw CheckpointError("checkpoint " + path + " is too large to read (" + std::to_string(size) + " bytes)");
+  }
+  if (!read_at(f.fd, bytes.data(), bytes.size(), 0)) fail_errno("cannot read checkpoint", path);
 
   std::array<unsigned char, kUserBlock> header{};
   const std::size_t have = static_cast<std::size_t>(std::min<std::uint64_t>(size, kUserBlock));
-  if (!read_at(f.fd, header.data(), have, 0)) fail_errno("cannot read checkpoint", path);
+  std::memcpy(header.data(), bytes.data(), have);
   if (std::memcmp(header.data(), kMagic, std::min(have, kMagicLength)) != 0)
     throw CheckpointError(path + " is not a dragsim checkpoint (no DRAGSIM-CKPT magic)");
   if (size < kUserBlock)
@@ -188,8 +184,11 @@ void verify(const std::string& path) {
   if (size > length)
     throw CheckpointError("checkpoint " + path + " has " + std::to_string(size) + " bytes but its header says " +
                           std::to_string(length) + ": trailing data, the file is damaged");
-  if (hash_range(f.fd, kUserBlock, static_cast<off_t>(length), path) != get_le(header.data() + kChecksumOffset, 8))
+  Xxh64 h;
+  h.update(bytes.data() + kUserBlock, static_cast<std::size_t>(length) - kUserBlock);
+  if (h.digest() != get_le(header.data() + kChecksumOffset, 8))
     throw CheckpointError("checkpoint " + path + ": checksum mismatch, the file is damaged");
+  return bytes;
 }
 
 // Fills the header of a complete file image whose HDF5 part starts at byte 512.
