@@ -12,6 +12,7 @@
 #include "engine/packing.hpp"
 #include "replay/event_stream.hpp"
 #include "tools/src/initial_state.hpp"
+#include "tools/src/fields.hpp"
 #include "tools/src/interop.hpp"
 #include "tools/src/replay_commands.hpp"
 #include "tools/src/run_command.hpp"
@@ -113,6 +114,17 @@ int main(int argc, char** argv) {
   chains_cmd->add_option("--step", chains_step, "the step")->required()->check(CLI::NonNegativeNumber);
   chains_cmd->add_option("--threads", tool_threads, "threads")->check(CLI::PositiveNumber);
 
+  std::string fields_dir;
+  dragsim::FieldOptions fields;
+  CLI::App* fields_cmd = app.add_subcommand("fields", "fields in the tracer frame over a window, by replay");
+  fields_cmd->add_option("dir", fields_dir, "run directory")->required();
+  fields_cmd->add_option("--from", fields.from, "first step of the window")->required()->check(CLI::NonNegativeNumber);
+  fields_cmd->add_option("--to", fields.to, "last step of the window")->required()->check(CLI::NonNegativeNumber);
+  fields_cmd->add_option("--every", fields.every, "steps between samples (default 100)")->check(CLI::PositiveNumber);
+  fields_cmd->add_option("--bin", fields.bin, "bin side in d (default 2)");
+  fields_cmd->add_option("--half-width", fields.half_width, "the grid spans +-this around the tracer (default 25)");
+  fields_cmd->add_option("--threads", fields.threads, "threads")->check(CLI::PositiveNumber);
+
   std::string resolve_path;
   std::vector<std::string> resolve_sets;
   CLI::App* resolve_cmd = app.add_subcommand("resolve", "print a scenario with every key resolved");
@@ -135,6 +147,7 @@ int main(int argc, char** argv) {
     if (*inspect_cmd) return dragsim::inspect_command(inspect_path);
     if (*export_cmd) return dragsim::export_command(export_source, export_step, export_out, export_format);
     if (*chains_cmd) return dragsim::chains_command(chains_dir, chains_step, tool_threads);
+    if (*fields_cmd) return dragsim::fields_command(fields_dir, fields);
     if (*resolve_cmd) {
       dragsim::Scenario s = resolve_path.empty() ? dragsim::Scenario() : dragsim::Scenario::from_file(resolve_path);
       for (const std::string& o : resolve_sets) s.apply_override(o);
