@@ -79,7 +79,8 @@ struct StreamContents {
 StreamContents read_event_stream(const std::string& path);
 
 // The same, handing each event of the valid prefix to `sink` instead of keeping it (the
-// returned `events` stays empty), so that long streams are checked in bounded memory.
+// returned `events` stays empty): decoded events are never all held at once (the file's
+// compressed bytes still are).
 StreamContents scan_event_stream(const std::string& path, const std::function<void(Event&&)>& sink);
 
 // True when the file starts with the stream's magic (a zstd skippable frame of ours).

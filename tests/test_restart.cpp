@@ -152,8 +152,11 @@ TEST_F(Restart, SplitRunEqualsUnbrokenRunAtFourKindsOfStep) {
     ASSERT_EQ(sh(kBinary + " run " + kDemo + " --out " + dir.string() + " --quiet --steps " + std::to_string(k) + sets()), 0);
     ASSERT_EQ(sh(kBinary + " resume " + dir.string() + " --quiet --steps 3000 --threads 2"), 0);
     EXPECT_EQ(digest_of(dir), digest_of(whole())) << "split at " << k;
-    for (const auto& [step, d] : checkpoint_digests(dir))
-      if (whole_ckpts.count(step)) EXPECT_EQ(d, whole_ckpts.at(step)) << "checkpoint " << step << ", split at " << k;
+    for (const auto& [step, d] : checkpoint_digests(dir)) {
+      if (whole_ckpts.count(step)) {
+        EXPECT_EQ(d, whole_ckpts.at(step)) << "checkpoint " << step << ", split at " << k;
+      }
+    }
     EXPECT_EQ(checkpoint_digests(dir).count(k), 1u) << "the split leaves its own checkpoint";
     EXPECT_EQ(slurp(dir / "tracer.csv"), whole_tracer) << "split at " << k;
     EXPECT_EQ(events_of(dir), whole_events) << "split at " << k;
@@ -251,7 +254,8 @@ TEST_F(Restart, ResumeSkipsADamagedCheckpoint) {
   EXPECT_EQ(code, 2) << inspect;
   const std::string out = output_of(kBinary + " resume " + dir.string() + " --steps 3000", &code);
   EXPECT_EQ(code, 0) << out;
-  EXPECT_NE(out.find("skipping a damaged checkpoint"), std::string::npos) << out;
+  EXPECT_NE(out.find("skipping checkpoint"), std::string::npos) << out;
+  EXPECT_NE(out.find("the file is damaged"), std::string::npos) << out;
   EXPECT_NE(out.find("step 2000"), std::string::npos) << out;
   EXPECT_EQ(digest_of(dir), digest_of(whole()));
   EXPECT_EQ(events_of(dir), events_of(whole()));
@@ -431,4 +435,75 @@ TEST_F(Restart, ForceOnlyReplacesRunDirectoriesAndSetLayersAreChecked) {
                   &code);
   EXPECT_EQ(code, 2) << out;
   EXPECT_NE(out.find("not both"), std::string::npos) << out;
+}
+
+// Second review's cases: nothing the user gave is ever destroyed or silently mistaken.
+TEST_F(Restart, RefusalsThatProtectTheUsersData) {
+  int code = -1;
+  std::string out;
+  // --force never deletes an input that lies inside the output directory.
+  const fs::path dir = root_ / "inputs_inside";
+  fs::copy(whole(), dir, fs::copy_options::recursive);
+  ASSERT_EQ(sh(kBinary + " export " + dir.string() + " --step 1000 --out " + (dir / "pack.data").string()), 0);
+  out = output_of(kBinary + " run " + kDemo + " --out " + dir.string() + " --force --initial " +
+                      (dir / "pack.data").string() + sets(),
+                  &code);
+  EXPECT_EQ(code, 2) << out;
+  EXPECT_TRUE(fs::exists(dir / "pack.data"));
+  EXPECT_TRUE(fs::exists(dir / "checkpoints/step_000000003000.h5"));
+  // A branch of a packing-only run needs a length.
+  const fs::path pack = root_ / "packing_for_branch";
+  ASSERT_EQ(sh(kBinary + " run " + kDemo + " --out " + pack.string() + " --quiet --steps 0" + sets()), 0);
+  out = output_of(kBinary + " branch " + (pack / "checkpoints/step_000000000000.h5").string() + " --out " +
+                      (root_ / "zero_branch").string(),
+                  &code);
+  EXPECT_EQ(code, 2) << out;
+  EXPECT_NE(out.find("0 steps"), std::string::npos) << out;
+  // Resume to a step below the run's progress, or replay past its end: refused.
+  out = output_of(kBinary + " resume " + dir.string() + " --steps 1500", &code);
+  EXPECT_EQ(code, 2) << out;
+  out = output_of(kBinary + " replay " + dir.string() + " --step 3500 --out " + (root_ / "future.h5").string(), &code);
+  EXPECT_EQ(code, 2) << out;
+  // The event stream stays one stream: output.events may not change on resume.
+  const fs::path toggled = root_ / "toggled";
+  fs::copy(whole(), toggled, fs::copy_options::recursive);
+  fs::remove(toggled / "checkpoints/step_000000003000.h5");
+  std::string scenario = slurp(toggled / "scenario.toml");
+  scenario.replace(scenario.find("events = true"), 13, "events = false");
+  std::ofstream(toggled / "scenario.toml") << scenario;
+  out = output_of(kBinary + " resume " + toggled.string(), &code);
+  EXPECT_EQ(code, 2) << out;
+  EXPECT_NE(out.find("output.events"), std::string::npos) << out;
+  // Every checkpoint unusable: refuse to start over on top of them, and keep them all.
+  const fs::path broken = root_ / "all_broken";
+  fs::copy(whole(), broken, fs::copy_options::recursive);
+  fs::remove(broken / "summary.json");
+  long files = 0;
+  for (const auto& e : fs::directory_iterator(broken / "checkpoints")) {
+    std::fstream f(e.path(), std::ios::in | std::ios::out | std::ios::binary);
+    f.seekp(600);
+    f.put('\x01');
+    ++files;
+  }
+  const std::string tracer_before = slurp(broken / "tracer.csv");
+  out = output_of(kBinary + " resume " + broken.string(), &code);
+  EXPECT_EQ(code, 2) << out;
+  EXPECT_NE(out.find("refusing to start the run over"), std::string::npos) << out;
+  long after = 0;
+  for (const auto& e : fs::directory_iterator(broken / "checkpoints")) after += e.path().extension() == ".h5";
+  EXPECT_EQ(after, files);
+  EXPECT_EQ(slurp(broken / "tracer.csv"), tracer_before);
+}
+
+// Paths are never handed to a shell: a run directory with shell syntax in its name is just
+// a name (the chains PNG step used to run through system()).
+TEST_F(Restart, PathsWithShellSyntaxAreOnlyNames) {
+  const fs::path odd = root_ / "r 4;touch INJECTED;#";
+  fs::copy(whole(), odd, fs::copy_options::recursive);
+  const std::string quoted = "'" + odd.string() + "'";
+  int code = -1;
+  const std::string out = output_of("cd " + root_.string() + " && " + kBinary + " chains " + quoted + " --step 600", &code);
+  EXPECT_EQ(code, 0) << out;
+  EXPECT_FALSE(fs::exists(root_ / "INJECTED"));
+  EXPECT_TRUE(fs::exists(odd / "chains/step_600.csv"));
 }

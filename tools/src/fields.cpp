@@ -190,9 +190,9 @@ int fields_command(const std::string& dir, const FieldOptions& o) {
   write_file_atomically(out_dir / (stem + ".json"), j.dump(2) + "\n");
   const fs::path script = fs::path(DRAGSIM_SOURCE_DIR) / "tools" / "plot_fields.py";
   if (fs::exists("/usr/bin/python3") && fs::exists(script)) {
-    const std::string cmd = "/usr/bin/python3 " + script.string() + " " + h5 + " " + (out_dir / (stem + ".json")).string() +
-                            " " + (out_dir / (stem + ".png")).string() + " >/dev/null 2>&1";
-    if (std::system(cmd.c_str()) != 0) std::fprintf(stderr, "note: no PNG (h5py or matplotlib missing?)\n");
+    if (run_program({"/usr/bin/python3", script.string(), h5, (out_dir / (stem + ".json")).string(),
+                     (out_dir / (stem + ".png")).string()}) != 0)
+      std::fprintf(stderr, "note: no PNG (h5py or matplotlib missing?)\n");
   }
   std::printf("fields over steps %ld..%ld (%ld samples) written to %s.*\n", o.from, o.to, samples,
               (out_dir / stem).c_str());

@@ -144,10 +144,23 @@ int export_command(const std::string& source, long step, const std::string& out,
   }
   if (format != "lammps" && format != "csv" && format != "vtk")
     throw InputError("--format " + format + " is not one of lammps, csv, vtk");
+  const fs::path parent = fs::path(out).has_parent_path() ? fs::path(out).parent_path() : fs::path(".");
+  if (!fs::is_directory(parent)) throw InputError("cannot write " + out + ": " + parent.string() + " is not a directory");
   LoadedState s = load_state(source, step, 1, false);
-  if (format == "lammps") write_lammps(*s.sim, out, s.origin);
-  if (format == "csv") write_csv(*s.sim, out);
-  if (format == "vtk") write_vtk(*s.sim, out, s.origin);
+  // Written beside the target and renamed over it, so a failure never leaves half a file.
+  const std::string tmp = out + ".tmp";
+  try {
+    if (format == "lammps") write_lammps(*s.sim, tmp, s.origin);
+    if (format == "csv") write_csv(*s.sim, tmp);
+    if (format == "vtk") write_vtk(*s.sim, tmp, s.origin);
+  } catch (...) {
+    std::error_code ec;
+    fs::remove(tmp, ec);
+    throw;
+  }
+  std::error_code ec;
+  fs::rename(tmp, out, ec);
+  if (ec) throw RunFailure("cannot rename " + tmp + " to " + out + ": " + ec.message());
   std::printf("exported %s (step %ld) as %s to %s\n", s.origin.c_str(), s.sim->step_count(), format.c_str(), out.c_str());
   return 0;
 }
@@ -246,10 +259,9 @@ int chains_command(const std::string& dir, long step, int threads) {
   // The picture, when Debian's matplotlib is there (line width proportional to |f_n|).
   const fs::path script = fs::path(DRAGSIM_SOURCE_DIR) / "tools" / "plot_chains.py";
   if (fs::exists("/usr/bin/python3") && fs::exists(script)) {
-    const std::string cmd = "/usr/bin/python3 " + script.string() + " " + base.string() + ".csv " + base.string() +
-                            ".png " + std::to_string(sim.model().box_x) + " " + std::to_string(sim.model().box_y) +
-                            " >/dev/null 2>&1";
-    if (std::system(cmd.c_str()) != 0) std::fprintf(stderr, "note: no PNG (matplotlib missing?)\n");
+    if (run_program({"/usr/bin/python3", script.string(), base.string() + ".csv", base.string() + ".png",
+                     std::to_string(sim.model().box_x), std::to_string(sim.model().box_y)}) != 0)
+      std::fprintf(stderr, "note: no PNG (matplotlib missing?)\n");
   }
   std::printf("force chains at step %ld from %s: %zu contacts, Z = %.3f (%.3f without rattlers), written to %s.*\n",
               step, s.origin.c_str(), chain.size(), links / grains, j["coordination_number_without_rattlers"].get<double>(),

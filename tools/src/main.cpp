@@ -150,7 +150,7 @@ int main(int argc, char** argv) {
     if (*fields_cmd) return dragsim::fields_command(fields_dir, fields);
     if (*resolve_cmd) {
       dragsim::Scenario s = resolve_path.empty() ? dragsim::Scenario() : dragsim::Scenario::from_file(resolve_path);
-      for (const std::string& o : resolve_sets) s.apply_override(o);
+      s.apply_overrides(resolve_sets);
       (void)s.model();  // cross-key checks
       std::fputs(s.to_toml().c_str(), stdout);
       return 0;

@@ -50,6 +50,10 @@ Checkpoint read_checkpoint_or_input_error(const std::string& path) {
 ReplayedState replay_to(const std::string& dir_path, long step, int threads, bool stepped) {
   const RunDirectory dir(dir_path);
   if (!fs::is_directory(dir.root())) throw InputError("run directory " + dir_path + " does not exist");
+  // Only states the run had: replaying past its target would invent a trajectory.
+  if (fs::exists(dir.record()) && step > dir.read_record().target_step)
+    throw InputError("step " + std::to_string(step) + " is beyond the run's last step " +
+                     std::to_string(dir.read_record().target_step) + " (" + dir_path + "/run.json)");
   fs::path chosen;
   for (const auto& [s, path] : dir.list_checkpoints())
     if (stepped ? s < step : s <= step) chosen = path;

@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
+#include <optional>
 #include <sstream>
 
 #include "checkpoint/checkpoint.hpp"
@@ -14,14 +15,16 @@
 #include "tools/src/run_driver.hpp"
 #include "tools/src/scene_setup.hpp"
 #include "tools/src/summary.hpp"
+#include "tools/src/tracer_log.hpp"
 
 namespace dragsim {
 namespace fs = std::filesystem;
 
 namespace {
 
-// Creates a fresh run directory, or refuses an existing one unless forced.
-void prepare_directory(const fs::path& out, bool force) {
+// Creates a fresh run directory, or refuses an existing one unless forced. `inputs` are
+// files the command still has to read: --force never deletes them with the directory.
+void prepare_directory(const fs::path& out, bool force, const std::vector<std::string>& inputs = {}) {
   if (fs::exists(out) && !force)
     throw InputError("output directory " + out.string() + " exists; choose another or pass --force to overwrite");
   std::error_code ec;
@@ -34,6 +37,12 @@ void prepare_directory(const fs::path& out, bool force) {
     if (encloses_here || !run_dir)
       throw InputError("--force replaces only a dragsim run directory (one with run.json) or an empty one; " +
                        out.string() + (encloses_here ? " is or contains the working directory" : " is neither"));
+    for (const std::string& input : inputs) {
+      const fs::path in = fs::weakly_canonical(input, ec);
+      if (std::mismatch(target.begin(), target.end(), in.begin(), in.end()).first == target.end())
+        throw InputError("--force would delete " + input + ", which this command reads: it lies inside " +
+                         out.string() + "; copy it elsewhere first or choose another output directory");
+    }
     fs::remove_all(out, ec);  // start clean: no stale checkpoints or events
   }
   fs::create_directories(out, ec);
@@ -98,15 +107,19 @@ int run_command(const RunOptions& options) {
     throw InputError("initial state " + options.initial_file + " does not exist");
 
   const RunDirectory dir(options.out_dir);
-  prepare_directory(dir.root(), options.force);
+  std::vector<std::string> inputs = {options.scenario_path};
+  if (!options.initial_file.empty()) inputs.push_back(options.initial_file);
+  prepare_directory(dir.root(), options.force, inputs);
   write_file_atomically(dir.scenario(), scenario.to_toml());
-  Logger say(dir.log());
-  SceneSetup setup = build_or_clean(scenario, options.initial_file, dir.root());
-  announce(say, setup, model, !options.initial_file.empty());
-
+  // The record comes first, so that a run stopped while packing is still a run directory
+  // that `resume` restarts (from step 0) and `--force` may replace.
   RunRecord record;
   record.target_step = scenario.integer("run.steps");
   record.initial_file = options.initial_file.empty() ? "" : fs::absolute(options.initial_file).string();
+  dir.write_record(record);
+  Logger say(dir.log());
+  SceneSetup setup = build_or_clean(scenario, options.initial_file, dir.root());
+  announce(say, setup, model, !options.initial_file.empty());
   record.initial_state = describe(setup);
   dir.write_record(record);
   Simulation sim(model, std::move(setup.bodies), setup.has_tracer, static_cast<int>(scenario.integer("run.threads")));
@@ -120,7 +133,9 @@ Scenario resumed_scenario(const Checkpoint& ckpt, const Scenario& file, const fs
   Scenario stored;
   stored.apply_text(ckpt.meta.scenario_toml, ckpt_path.string() + " (stored scenario)");
   for (const std::string& key : Scenario::keys()) {
-    const bool free_to_change = key.rfind("output.", 0) == 0 || key == "run.threads" || key == "run.steps";
+    // Output settings and speed knobs may change; the event stream must stay one stream.
+    const bool free_to_change = (key.rfind("output.", 0) == 0 && key != "output.events") || key == "run.threads" ||
+                                key == "run.steps" || key == "run.skin";
     if (file.value_text(key) == stored.value_text(key)) continue;
     if (!free_to_change)
       throw ScenarioError(file_path.string() + " sets " + key + " = " + file.value_text(key) + " but the checkpoint " +
@@ -140,22 +155,17 @@ int resume_command(const ResumeOptions& options) {
   if (options.steps >= 0) record.target_step = options.steps;
   Logger say(dir.log());
 
-  // The newest checkpoint that reads back whole and restores to its own digest. Damaged
-  // ones are named and moved aside (*.damaged), so that nothing newer than the resume
-  // point is left for keep_checkpoints to mistake for the latest.
+  // The newest checkpoint that reads back whole and restores to its own digest. Others are
+  // named and skipped, never deleted: a file this build cannot read may be fine for another.
   auto all = dir.list_checkpoints();
   for (auto it = all.rbegin(); it != all.rend(); ++it) {
     const fs::path& path = it->second;
-    auto set_aside = [&](const std::string& why) {
-      say("skipping a damaged checkpoint: " + why + " (moved to " + path.string() + ".damaged)");
-      std::error_code ec;
-      fs::rename(path, path.string() + ".damaged", ec);
-    };
+    auto skip = [&](const std::string& why) { say("skipping checkpoint " + path.string() + ": " + why); };
     Checkpoint ckpt;
     try {
       ckpt = read_checkpoint(path.string());
     } catch (const CheckpointError& e) {
-      set_aside(e.what());
+      skip(e.what());
       continue;
     }
     Scenario scenario = resumed_scenario(ckpt, file_scenario, dir.scenario(), path);
@@ -166,24 +176,29 @@ int resume_command(const ResumeOptions& options) {
           "); this build (" + build_fingerprint() + ") may not continue it bitwise");
     const long step = ckpt.meta.step;
     const std::uint64_t digest = ckpt.meta.state_digest, events_offset = ckpt.meta.events_offset;
-    Simulation sim = [&] {
-      try {
-        return Simulation::restore(scenario.model(), std::move(ckpt.state), ckpt.meta.has_tracer, threads);
-      } catch (const std::invalid_argument& e) {
-        throw CheckpointError(path.string() + " does not restore: " + e.what());
-      }
-    }();
-    if (sim.state_digest() != digest) {
-      set_aside("it restores to digest " + hex_digest(sim.state_digest()) + ", not its recorded " + hex_digest(digest));
+    std::optional<Simulation> restored;
+    try {
+      restored.emplace(Simulation::restore(scenario.model(), std::move(ckpt.state), ckpt.meta.has_tracer, threads));
+    } catch (const std::invalid_argument& e) {
+      skip(std::string("it does not restore: ") + e.what());
       continue;
     }
-    if (step >= record.target_step) {
+    Simulation& sim = *restored;
+    if (sim.state_digest() != digest) {
+      skip("it restores to digest " + hex_digest(sim.state_digest()) + ", not its recorded " + hex_digest(digest));
+      continue;
+    }
+    if (step > record.target_step)
+      throw InputError("the run is already at step " + std::to_string(step) + ", beyond the requested " +
+                       std::to_string(record.target_step) + "; use dragsim replay for an earlier state");
+    if (step == record.target_step) {
       if (fs::exists(dir.summary())) {
         say("the run is already finished: checkpoint at step " + std::to_string(step) + " reaches the target " +
             std::to_string(record.target_step) + "; nothing to do");
         return 0;
       }
       say("the run reached its target (step " + std::to_string(step) + ") but has no summary; writing it");
+      { TracerLog cut(dir.tracer_csv(), step); }  // rows past the checkpoint do not count
       say(write_summary(sim, scenario, dir, record, LoopStats{}));
       return 0;
     }
@@ -192,6 +207,10 @@ int resume_command(const ResumeOptions& options) {
         ") to step " + std::to_string(record.target_step));
     return drive_run(sim, scenario, dir, record, DriverOptions{options.quiet, false, events_offset}, say);
   }
+  if (!all.empty())
+    throw InputError(std::to_string(all.size()) + " checkpoints in " + dir.checkpoints().string() +
+                     ", none usable (see above); refusing to start the run over on top of them. Move them away, "
+                     "or start again with run --force");
   if (!record.branched_from.empty())
     throw InputError("no usable checkpoint in " + dir.checkpoints().string() +
                      " and this run is a branch: run the branch command again");
@@ -220,8 +239,11 @@ int branch_command(const BranchOptions& options) {
   const long steps = options.steps >= 0 ? options.steps : scenario.integer("run.steps");
   const Model model = scenario.model();
 
+  if (steps == 0)
+    throw ScenarioError("the branch would run 0 steps (run.steps of " + options.checkpoint +
+                        " is 0, as for a packing-only run): give --steps N or --set run.steps=N");
   const RunDirectory dir(options.out_dir);
-  prepare_directory(dir.root(), options.force);
+  prepare_directory(dir.root(), options.force, {options.checkpoint});
   write_file_atomically(dir.scenario(), scenario.to_toml());
   Logger say(dir.log());
   RunRecord record;

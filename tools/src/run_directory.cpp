@@ -1,6 +1,8 @@
 #include "tools/src/run_directory.hpp"
 
 #include <fcntl.h>
+#include <spawn.h>
+#include <sys/wait.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -13,6 +15,8 @@
 
 #include "tools/src/initial_state.hpp"
 #include "tools/src/run_command.hpp"
+
+extern char** environ;  // the process environment, handed on to spawned programs
 
 namespace dragsim {
 namespace fs = std::filesystem;
@@ -73,6 +77,23 @@ void write_file_atomically(const fs::path& path, const std::string& text) {
     ::fsync(dir_fd);
     ::close(dir_fd);
   }
+}
+
+int run_program(const std::vector<std::string>& argv) {
+  std::vector<char*> args;
+  for (const std::string& a : argv) args.push_back(const_cast<char*>(a.c_str()));
+  args.push_back(nullptr);
+  posix_spawn_file_actions_t actions;
+  posix_spawn_file_actions_init(&actions);
+  posix_spawn_file_actions_addopen(&actions, STDOUT_FILENO, "/dev/null", O_WRONLY, 0);
+  posix_spawn_file_actions_addopen(&actions, STDERR_FILENO, "/dev/null", O_WRONLY, 0);
+  pid_t pid = 0;
+  const int started = posix_spawn(&pid, args[0], &actions, nullptr, args.data(), environ);
+  posix_spawn_file_actions_destroy(&actions);
+  if (started != 0) return -1;
+  int status = 0;
+  if (waitpid(pid, &status, 0) < 0) return -1;
+  return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
 }
 
 void RunDirectory::write_record(const RunRecord& r) const {

@@ -45,4 +45,8 @@ class RunDirectory {
 // Writes text to path via a temporary file, fsync and rename (throws RunFailure).
 void write_file_atomically(const std::filesystem::path& path, const std::string& text);
 
+// Runs a program with these arguments (no shell, so paths are never interpreted), output
+// discarded; returns its exit status, or -1 when it could not start.
+int run_program(const std::vector<std::string>& argv);
+
 }  // namespace dragsim

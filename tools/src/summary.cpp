@@ -125,7 +125,9 @@ std::string write_summary(const Simulation& sim, const Scenario& scenario, const
     double total_mass = 0.0;
     for (double m : sim.bodies().mass) total_mass += m;
     const double plate_capacity = model.plate_friction * model.gravity * total_mass;
-    if ((!model.has_walls() || model.wall_friction == 0.0) && fex > plate_capacity)
+    if (end <= begin)
+      flag = "no samples: nothing to judge (the run has no steps yet)";
+    else if ((!model.has_walls() || model.wall_friction == 0.0) && fex > plate_capacity)
       flag = "F_ex exceeds what the plate can take (mu g sum m = " + std::to_string(plate_capacity) +
              ") and no wall takes x-momentum: the bed accelerates, there is no steady state";
     else if (fex > 0.0 && std::fabs(-fex + W.mean + P.mean) > 0.1 * fex)
