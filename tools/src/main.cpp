@@ -13,6 +13,7 @@
 #include "replay/event_stream.hpp"
 #include "tools/src/initial_state.hpp"
 #include "tools/src/fields.hpp"
+#include "tools/src/surface.hpp"
 #include "tools/src/interop.hpp"
 #include "tools/src/replay_commands.hpp"
 #include "tools/src/run_command.hpp"
@@ -125,6 +126,16 @@ int main(int argc, char** argv) {
   fields_cmd->add_option("--half-width", fields.half_width, "the grid spans +-this around the tracer (default 25)");
   fields_cmd->add_option("--threads", fields.threads, "threads")->check(CLI::PositiveNumber);
 
+  std::vector<std::string> surface_dirs;
+  dragsim::SurfaceOptions surface;
+  CLI::App* surface_cmd = app.add_subcommand("surface", "surface flow, separation angle and pressure round the tracer");
+  surface_cmd->add_option("dirs", surface_dirs, "run directories (several: an ensemble of seeds)")->required();
+  surface_cmd->add_option("--from", surface.from, "first step of the window")->required()->check(CLI::NonNegativeNumber);
+  surface_cmd->add_option("--to", surface.to, "last step of the window")->required()->check(CLI::NonNegativeNumber);
+  surface_cmd->add_option("--every", surface.every, "steps between samples (default 100)")->check(CLI::PositiveNumber);
+  surface_cmd->add_option("--bins", surface.bins, "theta bins over [0, pi] (default 36)");
+  surface_cmd->add_option("--out", surface.out, "output stem (default DIR/surface/surface_FROM_TO)");
+
   std::string resolve_path;
   std::vector<std::string> resolve_sets;
   CLI::App* resolve_cmd = app.add_subcommand("resolve", "print a scenario with every key resolved");
@@ -148,6 +159,7 @@ int main(int argc, char** argv) {
     if (*export_cmd) return dragsim::export_command(export_source, export_step, export_out, export_format);
     if (*chains_cmd) return dragsim::chains_command(chains_dir, chains_step, tool_threads);
     if (*fields_cmd) return dragsim::fields_command(fields_dir, fields);
+    if (*surface_cmd) return dragsim::surface_command(surface_dirs, surface);
     if (*resolve_cmd) {
       dragsim::Scenario s = resolve_path.empty() ? dragsim::Scenario() : dragsim::Scenario::from_file(resolve_path);
       s.apply_overrides(resolve_sets);
