@@ -43,7 +43,7 @@ file(GLOB SCENARIO_SOURCES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/tools/src/*.cpp
 list(FILTER SCENARIO_SOURCES EXCLUDE REGEX "main\\.cpp$")
 add_library(dragsim_app STATIC ${SCENARIO_SOURCES})
 target_compile_definitions(dragsim_app PRIVATE DRAGSIM_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
-target_link_libraries(dragsim_app PUBLIC dragsim_engine dragsim_checkpoint dragsim_replay
+target_link_libraries(dragsim_app PUBLIC Eigen3::Eigen dragsim_engine dragsim_checkpoint dragsim_replay
                       tomlplusplus::tomlplusplus
                       nlohmann_json::nlohmann_json)
 

@@ -240,7 +240,9 @@ TEST(PhysicsPlate, GrainStopsAtVOverMuGAndStaysStopped) {
     ASSERT_GE(vx, 0.0) << "friction must never reverse the velocity";
     ASSERT_GE(vy, 0.0);
     if (stopped_at < 0 && vx == 0.0 && vy == 0.0) stopped_at = sim.step_count();
-    if (stopped_at >= 0) ASSERT_EQ(vx * vx + vy * vy, 0.0) << "a stopped grain must stay stopped";
+    if (stopped_at >= 0) {
+      ASSERT_EQ(vx * vx + vy * vy, 0.0) << "a stopped grain must stay stopped";
+    }
   }
   ASSERT_GE(stopped_at, 0);
   EXPECT_NEAR(stopped_at * m.dt, t_stop, m.dt);

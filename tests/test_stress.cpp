@@ -145,7 +145,9 @@ TEST(Stress, TenfoldRollingResistanceStaysStable) {
     sim.step();
     EXPECT_GE(sim.bodies().omega[0], 0.0);
     const double exact = std::exp(-4470.0 * k * m.dt / b.inertia[0]);  // 1e-31 per step
-    if (exact > 1e-290) EXPECT_NEAR(sim.bodies().omega[0] / exact, 1.0, 1e-9) << "step " << k;
+    if (exact > 1e-290) {
+      EXPECT_NEAR(sim.bodies().omega[0] / exact, 1.0, 1e-9) << "step " << k;
+    }
   }
 }
 

@@ -12,6 +12,7 @@
 #include "engine/packing.hpp"
 #include "replay/event_stream.hpp"
 #include "tools/src/initial_state.hpp"
+#include "tools/src/drag_fit.hpp"
 #include "tools/src/fields.hpp"
 #include "tools/src/surface.hpp"
 #include "tools/src/interop.hpp"
@@ -136,6 +137,15 @@ int main(int argc, char** argv) {
   surface_cmd->add_option("--bins", surface.bins, "theta bins over [0, pi] (default 36)");
   surface_cmd->add_option("--out", surface.out, "output stem (default DIR/surface/surface_FROM_TO)");
 
+  std::vector<std::string> fit_dirs;
+  std::string fit_out = "drag_fit";
+  double fit_low = 0.1, fit_high = 0.3;
+  CLI::App* fit_cmd = app.add_subcommand("fit", "fit F = F0 + alpha V^2 per density, and the power laws near jamming");
+  fit_cmd->add_option("dirs", fit_dirs, "run directories (their summary.json)")->required();
+  fit_cmd->add_option("--out", fit_out, "output stem (OUT.json, OUT.csv; default drag_fit)");
+  fit_cmd->add_option("--v-low", fit_low, "lower end of the V window (default 0.1)");
+  fit_cmd->add_option("--v-high", fit_high, "upper end of the V window (default 0.3)");
+
   std::string resolve_path;
   std::vector<std::string> resolve_sets;
   CLI::App* resolve_cmd = app.add_subcommand("resolve", "print a scenario with every key resolved");
@@ -160,6 +170,7 @@ int main(int argc, char** argv) {
     if (*chains_cmd) return dragsim::chains_command(chains_dir, chains_step, tool_threads);
     if (*fields_cmd) return dragsim::fields_command(fields_dir, fields);
     if (*surface_cmd) return dragsim::surface_command(surface_dirs, surface);
+    if (*fit_cmd) return dragsim::fit_command(fit_dirs, fit_out, fit_low, fit_high);
     if (*resolve_cmd) {
       dragsim::Scenario s = resolve_path.empty() ? dragsim::Scenario() : dragsim::Scenario::from_file(resolve_path);
       s.apply_overrides(resolve_sets);

@@ -1,0 +1,117 @@
+// Drag-law fits on synthetic data with known parameters, cross-checked against scipy.
+#include <gtest/gtest.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+
+#include "engine/rng.hpp"
+#include "tools/src/drag_fit.hpp"
+
+namespace fs = std::filesystem;
+using namespace dragsim;
+
+namespace {
+// The paper's critical law, with MODEL.md's reference values.
+constexpr double kPhiC = 0.8437, kBeta = 0.277, kBetaPrime = 0.312, kCa = 2.0, kC0 = 0.05;
+double alpha_of(double phi) { return kCa * std::pow(kPhiC - phi, -kBeta); }
+double yield_of(double phi) { return kC0 * std::pow(kPhiC - phi, -kBetaPrime); }
+
+// Runs at forces that put V across the fit window; V carries a 0.5% noise and that error.
+std::vector<DragPoint> synthetic(double phi, Rng& rng, int seeds) {
+  std::vector<DragPoint> p;
+  for (double v : {0.10, 0.14, 0.18, 0.22, 0.26, 0.30})
+    for (int s = 0; s < seeds; ++s) {
+      const double force = yield_of(phi) + alpha_of(phi) * v * v;
+      const double err = 0.005 * v;
+      p.push_back({phi, force, v + err * (2.0 * rng.uniform() - 1.0), err});
+    }
+  return p;
+}
+}  // namespace
+
+// One density: F0 and alpha come back from V(F) within 1% (the noise is 0.5% in V), and
+// scipy's curve_fit on the same points, same model and weights, agrees to 1e-6.
+TEST(DragFit, DensityFitRecoversF0AndAlphaAndAgreesWithScipy) {
+  Rng rng(3);
+  const std::vector<DragPoint> points = synthetic(0.82, rng, 3);
+  const DensityFit fit = fit_density(points, 0.09, 0.31);
+  ASSERT_TRUE(fit.ok);
+  EXPECT_NEAR(fit.yield_force / yield_of(0.82), 1.0, 0.01);
+  EXPECT_NEAR(fit.alpha / alpha_of(0.82), 1.0, 0.01);
+  if (!fs::exists("/usr/bin/python3")) GTEST_SKIP() << "no /usr/bin/python3: scipy cross-check skipped";
+  const fs::path data = fs::temp_directory_path() / ("dragsim_fit_" + std::to_string(getpid()) + ".csv");
+  {
+    std::ofstream out(data);
+    out.precision(17);
+    for (const DragPoint& d : points) out << d.force << "," << d.speed << "," << d.speed_error << "\n";
+  }
+  const std::string script =
+      "import numpy as np, sys\n"
+      "from scipy.optimize import curve_fit\n"
+      "d = np.loadtxt(sys.argv[1], delimiter=',')\n"
+      "f = lambda F, F0, a: np.sqrt(np.maximum(F - F0, 0) / a)\n"
+      "p, _ = curve_fit(f, d[:,0], d[:,1], p0=[" + std::to_string(fit.yield_force * 0.9) + "," +
+      std::to_string(fit.alpha * 1.1) + "], sigma=d[:,2], xtol=1e-14, ftol=1e-14, maxfev=100000)\n"
+      "print('%.17g %.17g' % (p[0], p[1]))\n";
+  const fs::path py = data.string() + ".py";
+  std::ofstream(py) << script;
+  FILE* p = popen(("/usr/bin/python3 " + py.string() + " " + data.string() + " 2>/dev/null").c_str(), "r");
+  double f0 = NAN, alpha = NAN;
+  const int got = std::fscanf(p, "%lf %lf", &f0, &alpha);
+  pclose(p);
+  fs::remove(data);
+  fs::remove(py);
+  if (got != 2) GTEST_SKIP() << "scipy not available: cross-check skipped";
+  EXPECT_NEAR(fit.yield_force / f0, 1.0, 1e-6);
+  EXPECT_NEAR(fit.alpha / alpha, 1.0, 1e-6);
+}
+
+// Five densities from 0.80 to 0.835 recover phi_c, beta and beta' (one shared phi_c), and
+// fewer than five densities are refused rather than fitted.
+TEST(DragFit, JointCriticalFitRecoversPhiCAndBothExponents) {
+  Rng rng(4);
+  std::vector<DensityFit> fits;
+  for (double phi : {0.80, 0.81, 0.82, 0.83, 0.835}) fits.push_back(fit_density(synthetic(phi, rng, 3), 0.09, 0.31));
+  const CriticalFit c = fit_critical(fits);
+  ASSERT_TRUE(c.ok);
+  EXPECT_NEAR(c.phi_c, kPhiC, 0.002);
+  EXPECT_NEAR(c.beta, kBeta, 0.03);
+  EXPECT_NEAR(c.beta_prime, kBetaPrime, 0.03);
+  fits.pop_back();
+  EXPECT_FALSE(fit_critical(fits).ok);
+}
+
+// `dragsim fit` over run directories (their summary.json) writes the tables with bootstrap
+// error bars.
+TEST(DragFit, CommandReadsSummariesAndWritesErrorBars) {
+  const fs::path root = fs::temp_directory_path() / ("dragsim_fitcmd_" + std::to_string(getpid()));
+  fs::remove_all(root);
+  Rng rng(5);
+  std::vector<std::string> dirs;
+  int n = 0;
+  for (double phi : {0.80, 0.81, 0.82, 0.83, 0.835})
+    for (const DragPoint& d : synthetic(phi, rng, 2)) {
+      const fs::path dir = root / ("run" + std::to_string(n++));
+      fs::create_directories(dir);
+      nlohmann::json s;
+      s["phi"] = d.phi;
+      s["tracer"] = {{"F_ex", d.force}, {"V_mean", d.speed}, {"V_stderr", d.speed_error}};
+      std::ofstream(dir / "summary.json") << s.dump();
+      dirs.push_back(dir.string());
+    }
+  std::string cmd = std::string(DRAGSIM_BINARY) + " fit --v-low 0.09 --v-high 0.31 --out " + (root / "fit").string();
+  for (const auto& d : dirs) cmd += " " + d;
+  ASSERT_EQ(std::system((cmd + " >/dev/null 2>&1").c_str()), 0);
+  std::ifstream in(root / "fit.json");
+  const auto j = nlohmann::json::parse(in);
+  EXPECT_NEAR(j.at("critical").at("phi_c").get<double>(), kPhiC, 0.003);
+  EXPECT_TRUE(j.at("critical").at("beta_err").is_number());
+  EXPECT_EQ(j.at("densities").size(), 5u);
+  EXPECT_TRUE(j.at("densities")[0].at("F0_err").is_number());
+  fs::remove_all(root);
+}
