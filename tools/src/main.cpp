@@ -15,6 +15,7 @@
 #include "tools/src/drag_fit.hpp"
 #include "tools/src/fields.hpp"
 #include "tools/src/surface.hpp"
+#include "tools/src/sweep.hpp"
 #include "tools/src/interop.hpp"
 #include "tools/src/replay_commands.hpp"
 #include "tools/src/run_command.hpp"
@@ -146,6 +147,12 @@ int main(int argc, char** argv) {
   fit_cmd->add_option("--v-low", fit_low, "lower end of the V window (default 0.1)");
   fit_cmd->add_option("--v-high", fit_high, "upper end of the V window (default 0.3)");
 
+  std::string sweep_manifest;
+  int sweep_workers = 2;
+  CLI::App* sweep_cmd = app.add_subcommand("sweep", "run phi x F_ex x seed (x friction) from a manifest, resumable");
+  sweep_cmd->add_option("manifest", sweep_manifest, "sweep manifest TOML (see tools/src/sweep.hpp)")->required();
+  sweep_cmd->add_option("--workers", sweep_workers, "runs at a time (default 2)")->check(CLI::PositiveNumber);
+
   std::string resolve_path;
   std::vector<std::string> resolve_sets;
   CLI::App* resolve_cmd = app.add_subcommand("resolve", "print a scenario with every key resolved");
@@ -171,6 +178,7 @@ int main(int argc, char** argv) {
     if (*fields_cmd) return dragsim::fields_command(fields_dir, fields);
     if (*surface_cmd) return dragsim::surface_command(surface_dirs, surface);
     if (*fit_cmd) return dragsim::fit_command(fit_dirs, fit_out, fit_low, fit_high);
+    if (*sweep_cmd) return dragsim::sweep_command(sweep_manifest, sweep_workers);
     if (*resolve_cmd) {
       dragsim::Scenario s = resolve_path.empty() ? dragsim::Scenario() : dragsim::Scenario::from_file(resolve_path);
       s.apply_overrides(resolve_sets);

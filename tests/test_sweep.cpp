@@ -1,0 +1,56 @@
+// Sweeps: one manifest, a worker pool, resumable, and a results table that does not depend
+// on the number of workers or on interruptions.
+#include <gtest/gtest.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+
+namespace fs = std::filesystem;
+
+namespace {
+std::string slurp(const fs::path& p) {
+  std::ifstream in(p);
+  std::stringstream s;
+  s << in.rdbuf();
+  return s.str();
+}
+int sh(const std::string& c) {
+  const int status = std::system((c + " >/dev/null 2>&1").c_str());
+  return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+}
+}  // namespace
+
+TEST(Sweep, TableIsIndependentOfWorkersAndInterruptions) {
+  const fs::path root = fs::temp_directory_path() / ("dragsim_sweep_" + std::to_string(getpid()));
+  fs::remove_all(root);
+  fs::create_directories(root);
+  const std::string demo = std::string(DRAGSIM_SOURCE_DIR) + "/scenarios/demo.toml";
+  auto manifest = [&](const std::string& name, const std::string& out) {
+    std::ofstream(root / name) << "[sweep]\nscenario = \"" << demo << "\"\nout = \"" << out
+                               << "\"\nphi = [0.74, 0.76]\nforce = [0.5, 1.0]\nseed = [1, 2]\nfriction = [0.0, 0.2]\n"
+                                  "steps = 1500\nset = [\"box.lx=40\", \"box.ly=30\", \"tracer.diameter=6\"]\n";
+    return (root / name).string();
+  };
+  const std::string bin = DRAGSIM_BINARY;
+  const std::string one = manifest("one.toml", "one"), two = manifest("two.toml", "two");
+  ASSERT_EQ(sh(bin + " sweep " + one + " --workers 1"), 0);
+  ASSERT_EQ(sh(bin + " sweep " + two + " --workers 3"), 0);
+  const std::string table = slurp(root / "one/results.csv");
+  std::string other = slurp(root / "two/results.csv");
+  EXPECT_EQ(std::count(table.begin(), table.end(), '\n'), 17);  // header + 2 x 2 x 2 x 2 points
+  EXPECT_EQ(table, other) << "the table must not depend on the worker count";
+  // Interrupted sweep: a finished point lost its summary, another its whole directory.
+  fs::remove(root / "two/phi0.76_F1_mu0.2_seed2/summary.json");
+  fs::remove(root / "two/phi0.76_F1_mu0.2_seed2/checkpoints/step_000000001500.h5");
+  fs::remove_all(root / "two/phi0.74_F0.5_mu0_seed1");
+  ASSERT_EQ(sh(bin + " sweep " + two + " --workers 2"), 0);
+  EXPECT_EQ(slurp(root / "two/results.csv"), table) << "a resumed sweep must give the same table";
+  // Bad manifests are refused with the key named.
+  std::ofstream(root / "bad.toml") << "[sweep]\nscenario = \"" << demo << "\"\nout = \"x\"\nphi = [0.7]\nforce = [0.5]\n"
+                                      "seed = [1]\nsteps = 10\nspeed = 3\n";
+  EXPECT_EQ(sh(bin + " sweep " + (root / "bad.toml").string()), 2);
+  fs::remove_all(root);
+}

@@ -1,0 +1,242 @@
+// The sweep driver. Runs are separate `dragsim` processes (this binary), so a crash or a
+// refusal in one point never takes the others down, and the table is the same whatever
+// order the pool finishes in: it is built from the run directories, sorted by grid point.
+#include "tools/src/sweep.hpp"
+
+#include <fcntl.h>
+#include <spawn.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <iomanip>
+#include <map>
+#include <nlohmann/json.hpp>
+#include <sstream>
+#include <toml++/toml.h>
+#include <vector>
+
+#include "tools/src/initial_state.hpp"
+#include "tools/src/run_command.hpp"
+#include "tools/src/run_directory.hpp"
+#include "tools/src/scenario.hpp"
+
+extern char** environ;
+
+namespace dragsim {
+namespace fs = std::filesystem;
+
+namespace {
+
+struct Manifest {
+  fs::path scenario, out;
+  std::vector<double> phi, force, friction;
+  std::vector<std::int64_t> seed;
+  std::int64_t steps = 0;
+  std::vector<std::string> set;
+};
+
+template <class T>
+std::vector<T> list_of(const toml::table& t, const char* key, const std::string& where, bool required) {
+  std::vector<T> v;
+  const toml::array* a = t[key].as_array();
+  if (!a) {
+    if (required) throw InputError(where + ": [sweep] needs a list " + key);
+    return v;
+  }
+  for (const toml::node& n : *a) {
+    if constexpr (std::is_same_v<T, double>) {
+      if (auto x = n.value<double>()) v.push_back(*x);
+      else throw InputError(where + ": " + key + " must hold numbers");
+    } else if constexpr (std::is_same_v<T, std::int64_t>) {
+      if (auto x = n.value<std::int64_t>()) v.push_back(*x);
+      else throw InputError(where + ": " + key + " must hold integers");
+    } else {
+      if (auto x = n.value<std::string>()) v.push_back(*x);
+      else throw InputError(where + ": " + key + " must hold strings");
+    }
+  }
+  if (required && v.empty()) throw InputError(where + ": " + key + " is empty");
+  return v;
+}
+
+Manifest read_manifest(const std::string& path) {
+  toml::table doc;
+  try {
+    doc = toml::parse_file(path);
+  } catch (const std::exception& e) {
+    throw InputError(path + ": " + e.what());
+  }
+  const toml::table* t = doc["sweep"].as_table();
+  if (!t) throw InputError(path + ": no [sweep] table");
+  for (const auto& [key, node] : *t) {
+    static const char* known[] = {"scenario", "out", "phi", "force", "seed", "friction", "steps", "set"};
+    if (std::find_if(std::begin(known), std::end(known), [&](const char* k) { return key.str() == k; }) == std::end(known))
+      throw InputError(path + ": unknown key sweep." + std::string(key.str()));
+  }
+  const fs::path base = fs::path(path).parent_path();
+  Manifest m;
+  const auto scenario = (*t)["scenario"].value<std::string>();
+  const auto out = (*t)["out"].value<std::string>();
+  const auto steps = (*t)["steps"].value<std::int64_t>();
+  if (!scenario || !out || !steps) throw InputError(path + ": [sweep] needs scenario, out and steps");
+  m.scenario = base / *scenario;
+  m.out = base / *out;
+  m.steps = *steps;
+  m.phi = list_of<double>(*t, "phi", path, true);
+  m.force = list_of<double>(*t, "force", path, true);
+  m.seed = list_of<std::int64_t>(*t, "seed", path, true);
+  m.friction = list_of<double>(*t, "friction", path, false);
+  m.set = list_of<std::string>(*t, "set", path, false);
+  if (!fs::exists(m.scenario)) throw InputError(path + ": scenario " + m.scenario.string() + " does not exist");
+  if (m.steps < 1) throw InputError(path + ": steps must be at least 1");
+  // Every override must be a valid scenario setting before anything runs.
+  Scenario check = Scenario::from_file(m.scenario.string());
+  check.apply_overrides(m.set);
+  return m;
+}
+
+std::string tag(double v) {
+  std::ostringstream s;
+  s << v;
+  return s.str();
+}
+
+// A bounded pool of child processes; jobs are command lines (argv) started in order.
+class Pool {
+ public:
+  explicit Pool(int workers) : workers_(std::max(1, workers)) {}
+  void run(const std::vector<std::vector<std::string>>& jobs, const std::vector<std::string>& names) {
+    std::map<pid_t, std::string> running;
+    std::size_t next = 0;
+    while (next < jobs.size() || !running.empty()) {
+      while (next < jobs.size() && static_cast<int>(running.size()) < workers_) {
+        std::vector<char*> argv;
+        for (const std::string& a : jobs[next]) argv.push_back(const_cast<char*>(a.c_str()));
+        argv.push_back(nullptr);
+        posix_spawn_file_actions_t actions;
+        posix_spawn_file_actions_init(&actions);
+        posix_spawn_file_actions_addopen(&actions, STDOUT_FILENO, "/dev/null", O_WRONLY, 0);
+        posix_spawn_file_actions_addopen(&actions, STDERR_FILENO, "/dev/null", O_WRONLY, 0);
+        pid_t pid = 0;
+        if (posix_spawn(&pid, argv[0], &actions, nullptr, argv.data(), environ) == 0)
+          running[pid] = names[next];
+        else
+          failures_.push_back(names[next] + ": could not start");
+        posix_spawn_file_actions_destroy(&actions);
+        ++next;
+      }
+      int status = 0;
+      const pid_t done = waitpid(-1, &status, 0);
+      if (done < 0) break;
+      auto it = running.find(done);
+      if (it == running.end()) continue;
+      const int code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+      std::fprintf(stderr, "sweep: %s %s\n", it->second.c_str(), code == 0 ? "done" : "FAILED (see its log.txt)");
+      if (code != 0) failures_.push_back(it->second + ": exit " + std::to_string(code));
+      running.erase(it);
+    }
+  }
+  const std::vector<std::string>& failures() const { return failures_; }
+
+ private:
+  int workers_;
+  std::vector<std::string> failures_;
+};
+
+}  // namespace
+
+int sweep_command(const std::string& manifest_path, int workers) {
+  const Manifest m = read_manifest(manifest_path);
+  const std::string self = fs::read_symlink("/proc/self/exe").string();
+  fs::create_directories(m.out);
+  const std::vector<double> frictions = m.friction.empty() ? std::vector<double>{NAN} : m.friction;
+
+  // 1. One packing per (phi, seed): a run of 0 steps, whose step-0 checkpoint is the start.
+  std::vector<std::vector<std::string>> jobs;
+  std::vector<std::string> names;
+  auto packing_dir = [&](double phi, std::int64_t seed) {
+    return m.out / ("packing_phi" + tag(phi) + "_seed" + std::to_string(seed));
+  };
+  for (double phi : m.phi)
+    for (std::int64_t seed : m.seed) {
+      const fs::path dir = packing_dir(phi, seed);
+      if (fs::exists(dir / "checkpoints/step_000000000000.h5")) continue;
+      std::vector<std::string> job = {self, "run", m.scenario.string(), "--out", dir.string(), "--force", "--quiet",
+                                      "--steps", "0", "--set", "grains.phi=" + tag(phi), "--set",
+                                      "run.seed=" + std::to_string(seed)};
+      for (const std::string& s : m.set) job.insert(job.end(), {"--set", s});
+      jobs.push_back(job);
+      names.push_back(dir.filename().string());
+    }
+  Pool packings(workers);
+  packings.run(jobs, names);
+  if (!packings.failures().empty()) {
+    for (const std::string& f : packings.failures()) std::fprintf(stderr, "sweep: packing failed: %s\n", f.c_str());
+    throw RunFailure("sweep: " + std::to_string(packings.failures().size()) + " packing(s) failed");
+  }
+
+  // 2. Every grid point branches from its packing; finished points are skipped, stopped
+  //    ones resumed, so the sweep itself is resumable.
+  jobs.clear();
+  names.clear();
+  struct Point { double phi, force, friction; std::int64_t seed; fs::path dir; };
+  std::vector<Point> points;
+  for (double phi : m.phi)
+    for (double force : m.force)
+      for (double mu : frictions)
+        for (std::int64_t seed : m.seed) {
+          std::string name = "phi" + tag(phi) + "_F" + tag(force) + (std::isnan(mu) ? "" : "_mu" + tag(mu)) + "_seed" +
+                             std::to_string(seed);
+          const fs::path dir = m.out / name;
+          points.push_back({phi, force, mu, seed, dir});
+          if (fs::exists(dir / "summary.json")) continue;
+          if (fs::exists(dir / "run.json") && fs::exists(dir / "checkpoints")) {
+            jobs.push_back({self, "resume", dir.string(), "--quiet"});
+          } else {
+            std::vector<std::string> job = {self, "branch", (packing_dir(phi, seed) / "checkpoints/step_000000000000.h5").string(),
+                                            "--out", dir.string(), "--force", "--quiet", "--steps",
+                                            std::to_string(m.steps), "--set", "tracer.force=" + tag(force)};
+            if (!std::isnan(mu)) job.insert(job.end(), {"--set", "grains.mu_s=" + tag(mu)});
+            jobs.push_back(job);
+          }
+          names.push_back(name);
+        }
+  Pool runs(workers);
+  runs.run(jobs, names);
+
+  // 3. The table, from the run directories, in grid order.
+  nlohmann::ordered_json rows = nlohmann::ordered_json::array();
+  std::ostringstream csv;
+  csv << std::setprecision(17) << "phi,force,friction,seed,V_mean,V_stderr,V_rel_mean,F_drag_mean,steps,state_digest,dir\n";
+  long missing = 0;
+  for (const Point& p : points) {
+    std::ifstream in(p.dir / "summary.json");
+    if (!in) {
+      ++missing;
+      continue;
+    }
+    const nlohmann::json s = nlohmann::json::parse(in);
+    const auto& t = s.at("tracer");
+    auto num = [](const nlohmann::json& v) { return v.is_number() ? v.get<double>() : NAN; };
+    csv << p.phi << "," << p.force << "," << (std::isnan(p.friction) ? std::string("") : tag(p.friction)) << ","
+        << p.seed << "," << num(t.at("V_mean")) << "," << num(t.at("V_stderr")) << "," << num(t.at("V_rel_mean"))
+        << "," << num(t.at("F_drag_mean")) << "," << s.at("steps").get<long>() << ","
+        << s.at("state_digest").get<std::string>() << "," << p.dir.filename().string() << "\n";
+    rows.push_back({{"phi", p.phi}, {"force", p.force}, {"friction", std::isnan(p.friction) ? nlohmann::ordered_json(nullptr) : nlohmann::ordered_json(p.friction)},
+                    {"seed", p.seed}, {"V_mean", t.at("V_mean")}, {"V_stderr", t.at("V_stderr")},
+                    {"V_rel_mean", t.at("V_rel_mean")}, {"F_drag_mean", t.at("F_drag_mean")},
+                    {"steps", s.at("steps")}, {"state_digest", s.at("state_digest")}, {"dir", p.dir.filename().string()}});
+  }
+  write_file_atomically(m.out / "results.csv", csv.str());
+  write_file_atomically(m.out / "results.json", rows.dump(2) + "\n");
+  std::printf("sweep: %zu points, %ld missing, %zu failed; table in %s/results.{csv,json}\n", points.size(), missing,
+              runs.failures().size(), m.out.c_str());
+  return runs.failures().empty() && missing == 0 ? 0 : 1;
+}
+
+}  // namespace dragsim

@@ -1,0 +1,21 @@
+// Drag-law sweeps: phi x F_ex x seed (x grain friction) from one manifest, run by a local
+// pool of worker processes, resumable, into one results table. Each (phi, seed) packing is
+// made once (a --steps 0 run) and every grid point branches from it.
+#pragma once
+#include <string>
+
+namespace dragsim {
+
+// MANIFEST.toml:
+//   [sweep]
+//   scenario = "base.toml"      # relative to the manifest
+//   out = "sweep"               # output folder, relative to the manifest
+//   phi = [0.76, 0.80]
+//   force = [0.2, 0.5]
+//   seed = [1, 2]
+//   friction = [0.0, 0.2]       # grains.mu_s values; optional (default: the scenario's)
+//   steps = 100000
+//   set = ["box.lx=60"]         # optional overrides for every run
+int sweep_command(const std::string& manifest, int workers);
+
+}  // namespace dragsim
