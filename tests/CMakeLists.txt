@@ -26,3 +26,9 @@ endif()
 # Benchmarks (tests/bench/): built, never run by ctest.
 add_executable(dragsim_work_precision ${CMAKE_CURRENT_SOURCE_DIR}/bench/work_precision.cpp)
 target_link_libraries(dragsim_work_precision PRIVATE dragsim_app)
+
+# A sweep through a real single-node Slurm (root, slurm-wlm and munge); skipped with a notice
+# (exit 77) where those are missing.
+add_test(NAME SlurmSweepEqualsLocalSweep
+         COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/slurm/test_slurm.sh $<TARGET_FILE:dragsim> ${CMAKE_SOURCE_DIR})
+set_tests_properties(SlurmSweepEqualsLocalSweep PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 300)

@@ -7,7 +7,7 @@ here=$(cd "$(dirname "$0")/.." && pwd)
 build=${1:-$here/build}
 packages=(build-essential cmake pkg-config libeigen3-dev libhdf5-dev hdf5-tools capnproto libcapnp-dev
           libzstd-dev libgtest-dev libcli11-dev libtomlplusplus-dev nlohmann-json3-dev
-          python3-numpy python3-matplotlib python3-h5py clang-14 libomp-14-dev)
+          python3-numpy python3-matplotlib python3-h5py clang-14 libomp-14-dev slurm-wlm munge)
 missing=()
 for p in "${packages[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")

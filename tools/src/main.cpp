@@ -147,11 +147,16 @@ int main(int argc, char** argv) {
   fit_cmd->add_option("--v-low", fit_low, "lower end of the V window (default 0.1)");
   fit_cmd->add_option("--v-high", fit_high, "upper end of the V window (default 0.3)");
 
-  std::string sweep_manifest;
-  int sweep_workers = 2;
+  dragsim::SweepOptions sweep;
   CLI::App* sweep_cmd = app.add_subcommand("sweep", "run phi x F_ex x seed (x friction) from a manifest, resumable");
-  sweep_cmd->add_option("manifest", sweep_manifest, "sweep manifest TOML (see tools/src/sweep.hpp)")->required();
-  sweep_cmd->add_option("--workers", sweep_workers, "runs at a time (default 2)")->check(CLI::PositiveNumber);
+  sweep_cmd->add_option("manifest", sweep.manifest, "sweep manifest TOML (see tools/src/sweep.hpp)")->required();
+  sweep_cmd->add_option("--workers", sweep.workers, "runs at a time (default 2)")->check(CLI::PositiveNumber);
+  sweep_cmd->add_option("--emit-slurm", sweep.emit_slurm, "write a script that submits the sweep as Slurm job arrays");
+  sweep_cmd->add_option("--task", sweep.task, "run one job of the sweep (packing:K or point:K; for array tasks)");
+  dragsim::SweepOptions collect;
+  collect.collect = true;
+  CLI::App* collect_cmd = app.add_subcommand("collect", "gather a finished sweep (local or Slurm) into its table");
+  collect_cmd->add_option("manifest", collect.manifest, "sweep manifest TOML")->required();
 
   std::string resolve_path;
   std::vector<std::string> resolve_sets;
@@ -178,7 +183,8 @@ int main(int argc, char** argv) {
     if (*fields_cmd) return dragsim::fields_command(fields_dir, fields);
     if (*surface_cmd) return dragsim::surface_command(surface_dirs, surface);
     if (*fit_cmd) return dragsim::fit_command(fit_dirs, fit_out, fit_low, fit_high);
-    if (*sweep_cmd) return dragsim::sweep_command(sweep_manifest, sweep_workers);
+    if (*sweep_cmd) return dragsim::sweep_command(sweep);
+    if (*collect_cmd) return dragsim::sweep_command(collect);
     if (*resolve_cmd) {
       dragsim::Scenario s = resolve_path.empty() ? dragsim::Scenario() : dragsim::Scenario::from_file(resolve_path);
       s.apply_overrides(resolve_sets);

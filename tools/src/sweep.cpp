@@ -150,66 +150,63 @@ class Pool {
 
 }  // namespace
 
-int sweep_command(const std::string& manifest_path, int workers) {
-  const Manifest m = read_manifest(manifest_path);
-  const std::string self = fs::read_symlink("/proc/self/exe").string();
-  fs::create_directories(m.out);
-  const std::vector<double> frictions = m.friction.empty() ? std::vector<double>{NAN} : m.friction;
+namespace {
 
-  // 1. One packing per (phi, seed): a run of 0 steps, whose step-0 checkpoint is the start.
-  std::vector<std::vector<std::string>> jobs;
-  std::vector<std::string> names;
+struct Point { double phi, force, friction; std::int64_t seed; fs::path dir; std::string name; };
+
+struct Plan {
+  std::vector<std::vector<std::string>> packing_jobs, point_jobs;
+  std::vector<std::string> packing_names, point_names;
+  std::vector<Point> points;
+};
+
+// Every job of the sweep, in a fixed order. With `pending_only`, finished work is left out
+// (what a local run or a resume needs); without it, the full list (what array tasks index).
+Plan plan(const Manifest& m, const std::string& self, bool pending_only) {
+  Plan p;
+  const std::vector<double> frictions = m.friction.empty() ? std::vector<double>{NAN} : m.friction;
   auto packing_dir = [&](double phi, std::int64_t seed) {
     return m.out / ("packing_phi" + tag(phi) + "_seed" + std::to_string(seed));
   };
+  // One packing per (phi, seed): a run of 0 steps, whose step-0 checkpoint is the start.
   for (double phi : m.phi)
     for (std::int64_t seed : m.seed) {
       const fs::path dir = packing_dir(phi, seed);
-      if (fs::exists(dir / "checkpoints/step_000000000000.h5")) continue;
+      if (pending_only && fs::exists(dir / "checkpoints/step_000000000000.h5")) continue;
       std::vector<std::string> job = {self, "run", m.scenario.string(), "--out", dir.string(), "--force", "--quiet",
                                       "--steps", "0", "--set", "grains.phi=" + tag(phi), "--set",
                                       "run.seed=" + std::to_string(seed)};
       for (const std::string& s : m.set) job.insert(job.end(), {"--set", s});
-      jobs.push_back(job);
-      names.push_back(dir.filename().string());
+      p.packing_jobs.push_back(job);
+      p.packing_names.push_back(dir.filename().string());
     }
-  Pool packings(workers);
-  packings.run(jobs, names);
-  if (!packings.failures().empty()) {
-    for (const std::string& f : packings.failures()) std::fprintf(stderr, "sweep: packing failed: %s\n", f.c_str());
-    throw RunFailure("sweep: " + std::to_string(packings.failures().size()) + " packing(s) failed");
-  }
-
-  // 2. Every grid point branches from its packing; finished points are skipped, stopped
-  //    ones resumed, so the sweep itself is resumable.
-  jobs.clear();
-  names.clear();
-  struct Point { double phi, force, friction; std::int64_t seed; fs::path dir; };
-  std::vector<Point> points;
+  // Every grid point branches from its packing; a stopped point is resumed.
   for (double phi : m.phi)
     for (double force : m.force)
       for (double mu : frictions)
         for (std::int64_t seed : m.seed) {
-          std::string name = "phi" + tag(phi) + "_F" + tag(force) + (std::isnan(mu) ? "" : "_mu" + tag(mu)) + "_seed" +
-                             std::to_string(seed);
+          const std::string name = "phi" + tag(phi) + "_F" + tag(force) + (std::isnan(mu) ? "" : "_mu" + tag(mu)) +
+                                   "_seed" + std::to_string(seed);
           const fs::path dir = m.out / name;
-          points.push_back({phi, force, mu, seed, dir});
-          if (fs::exists(dir / "summary.json")) continue;
-          if (fs::exists(dir / "run.json") && fs::exists(dir / "checkpoints")) {
-            jobs.push_back({self, "resume", dir.string(), "--quiet"});
+          p.points.push_back({phi, force, mu, seed, dir, name});
+          if (pending_only && fs::exists(dir / "summary.json")) continue;
+          std::vector<std::string> job;
+          if (pending_only && fs::exists(dir / "run.json") && fs::exists(dir / "checkpoints")) {
+            job = {self, "resume", dir.string(), "--quiet"};
           } else {
-            std::vector<std::string> job = {self, "branch", (packing_dir(phi, seed) / "checkpoints/step_000000000000.h5").string(),
-                                            "--out", dir.string(), "--force", "--quiet", "--steps",
-                                            std::to_string(m.steps), "--set", "tracer.force=" + tag(force)};
+            job = {self, "branch", (packing_dir(phi, seed) / "checkpoints/step_000000000000.h5").string(), "--out",
+                   dir.string(), "--force", "--quiet", "--steps", std::to_string(m.steps), "--set",
+                   "tracer.force=" + tag(force)};
             if (!std::isnan(mu)) job.insert(job.end(), {"--set", "grains.mu_s=" + tag(mu)});
-            jobs.push_back(job);
           }
-          names.push_back(name);
+          p.point_jobs.push_back(job);
+          p.point_names.push_back(name);
         }
-  Pool runs(workers);
-  runs.run(jobs, names);
+  return p;
+}
 
-  // 3. The table, from the run directories, in grid order.
+// The results table, from the run directories in grid order: the same bytes whoever ran them.
+int write_table(const Manifest& m, const std::vector<Point>& points, std::size_t failed) {
   nlohmann::ordered_json rows = nlohmann::ordered_json::array();
   std::ostringstream csv;
   csv << std::setprecision(17) << "phi,force,friction,seed,V_mean,V_stderr,V_rel_mean,F_drag_mean,steps,state_digest,dir\n";
@@ -226,17 +223,76 @@ int sweep_command(const std::string& manifest_path, int workers) {
     csv << p.phi << "," << p.force << "," << (std::isnan(p.friction) ? std::string("") : tag(p.friction)) << ","
         << p.seed << "," << num(t.at("V_mean")) << "," << num(t.at("V_stderr")) << "," << num(t.at("V_rel_mean"))
         << "," << num(t.at("F_drag_mean")) << "," << s.at("steps").get<long>() << ","
-        << s.at("state_digest").get<std::string>() << "," << p.dir.filename().string() << "\n";
-    rows.push_back({{"phi", p.phi}, {"force", p.force}, {"friction", std::isnan(p.friction) ? nlohmann::ordered_json(nullptr) : nlohmann::ordered_json(p.friction)},
+        << s.at("state_digest").get<std::string>() << "," << p.name << "\n";
+    rows.push_back({{"phi", p.phi}, {"force", p.force},
+                    {"friction", std::isnan(p.friction) ? nlohmann::ordered_json(nullptr) : nlohmann::ordered_json(p.friction)},
                     {"seed", p.seed}, {"V_mean", t.at("V_mean")}, {"V_stderr", t.at("V_stderr")},
                     {"V_rel_mean", t.at("V_rel_mean")}, {"F_drag_mean", t.at("F_drag_mean")},
-                    {"steps", s.at("steps")}, {"state_digest", s.at("state_digest")}, {"dir", p.dir.filename().string()}});
+                    {"steps", s.at("steps")}, {"state_digest", s.at("state_digest")}, {"dir", p.name}});
   }
   write_file_atomically(m.out / "results.csv", csv.str());
   write_file_atomically(m.out / "results.json", rows.dump(2) + "\n");
   std::printf("sweep: %zu points, %ld missing, %zu failed; table in %s/results.{csv,json}\n", points.size(), missing,
-              runs.failures().size(), m.out.c_str());
-  return runs.failures().empty() && missing == 0 ? 0 : 1;
+              failed, m.out.c_str());
+  return failed == 0 && missing == 0 ? 0 : 1;
+}
+
+std::string quoted(const std::string& s) {
+  std::string q = "'";
+  for (char c : s) q += c == '\'' ? std::string("'\\''") : std::string(1, c);
+  return q + "'";
+}
+
+}  // namespace
+
+int sweep_command(const SweepOptions& o) {
+  const Manifest m = read_manifest(o.manifest);
+  const std::string self = fs::read_symlink("/proc/self/exe").string();
+  fs::create_directories(m.out);
+  if (o.collect) return write_table(m, plan(m, self, false).points, 0);
+  if (!o.task.empty()) {
+    // One job of the full list, as a Slurm array task runs it: "packing:K" or "point:K".
+    const Plan p = plan(m, self, false);
+    const auto colon = o.task.find(':');
+    const std::string kind = o.task.substr(0, colon);
+    const long k = colon == std::string::npos ? -1 : std::atol(o.task.c_str() + colon + 1);
+    const auto& jobs = kind == "packing" ? p.packing_jobs : p.point_jobs;
+    if ((kind != "packing" && kind != "point") || k < 0 || k >= static_cast<long>(jobs.size()))
+      throw InputError("--task " + o.task + ": expected packing:K (K < " + std::to_string(p.packing_jobs.size()) +
+                       ") or point:K (K < " + std::to_string(p.point_jobs.size()) + ")");
+    std::vector<std::string> job = jobs[k];
+    if (kind == "point" && fs::exists(fs::path(job[4]) / "summary.json")) return 0;  // already done
+    return run_program(job) == 0 ? 0 : 1;
+  }
+  if (!o.emit_slurm.empty()) {
+    const Plan p = plan(m, self, false);
+    std::ostringstream s;
+    const std::string sweep = quoted(self) + " sweep " + quoted(fs::absolute(o.manifest).string());
+    const std::string log = quoted((fs::absolute(m.out) / "slurm-%A_%a.log").string());
+    s << "#!/bin/bash\n# Submits the sweep of " << o.manifest << " as two Slurm job arrays: the "
+      << p.packing_jobs.size() << " packings, then the " << p.point_jobs.size() << " grid points.\n"
+      << "# When both are done: dragsim collect " << o.manifest << "\nset -euo pipefail\n"
+      << "pack=$(sbatch --parsable --job-name=dragsim-pack --output=" << log << " --array=0-"
+      << p.packing_jobs.size() - 1 << " --wrap \"" << sweep << " --task packing:\\$SLURM_ARRAY_TASK_ID\")\n"
+      << "points=$(sbatch --parsable --job-name=dragsim-points --dependency=afterok:${pack%%;*} --output=" << log
+      << " --array=0-" << p.point_jobs.size() - 1 << " --wrap \"" << sweep
+      << " --task point:\\$SLURM_ARRAY_TASK_ID\")\necho \"submitted packings $pack, points $points\"\n";
+    write_file_atomically(o.emit_slurm, s.str());
+    fs::permissions(o.emit_slurm, fs::perms::owner_exec | fs::perms::group_exec, fs::perm_options::add);
+    std::printf("wrote %s: %zu packing tasks, then %zu point tasks\n", o.emit_slurm.c_str(), p.packing_jobs.size(),
+                p.point_jobs.size());
+    return 0;
+  }
+  Plan p = plan(m, self, true);
+  Pool packings(o.workers);
+  packings.run(p.packing_jobs, p.packing_names);
+  if (!packings.failures().empty()) {
+    for (const std::string& f : packings.failures()) std::fprintf(stderr, "sweep: packing failed: %s\n", f.c_str());
+    throw RunFailure("sweep: " + std::to_string(packings.failures().size()) + " packing(s) failed");
+  }
+  Pool runs(o.workers);
+  runs.run(p.point_jobs, p.point_names);
+  return write_table(m, p.points, runs.failures().size());
 }
 
 }  // namespace dragsim

@@ -1,5 +1,6 @@
 // Drag-law sweeps: phi x F_ex x seed (x grain friction) from one manifest, run by a local
-// pool of worker processes, resumable, into one results table. Each (phi, seed) packing is
+// pool of worker processes or as Slurm job arrays, resumable, into one results table that
+// `collect` rebuilds the same from the run directories, whoever ran them. Each (phi, seed) packing is
 // made once (a --steps 0 run) and every grid point branches from it.
 #pragma once
 #include <string>
@@ -16,6 +17,14 @@ namespace dragsim {
 //   friction = [0.0, 0.2]       # grains.mu_s values; optional (default: the scenario's)
 //   steps = 100000
 //   set = ["box.lx=60"]         # optional overrides for every run
-int sweep_command(const std::string& manifest, int workers);
+struct SweepOptions {
+  std::string manifest;
+  int workers = 2;
+  bool collect = false;      // only gather the finished runs into the table
+  std::string task;          // run one job of the full list: "packing:K" or "point:K"
+  std::string emit_slurm;    // write a script that submits the sweep as Slurm job arrays
+};
+
+int sweep_command(const SweepOptions& options);
 
 }  // namespace dragsim
