@@ -115,3 +115,32 @@ TEST(DragFit, CommandReadsSummariesAndWritesErrorBars) {
   EXPECT_TRUE(j.at("densities")[0].at("F0_err").is_number());
   fs::remove_all(root);
 }
+
+// Below the plate's Coulomb force (mu M g = 7.2e-5 for a D = 6 tracer at mu = 1e-3) the
+// tracer never moves: the run is classified "stuck" and `fit` leaves it out; a pulled run
+// is "flowing".
+TEST(DragFit, StuckRunsAreClassifiedAndKeptOutOfTheFits) {
+  const fs::path root = fs::temp_directory_path() / ("dragsim_stuck_" + std::to_string(getpid()));
+  fs::remove_all(root);
+  const std::string bin = DRAGSIM_BINARY, demo = std::string(DRAGSIM_SOURCE_DIR) + "/scenarios/demo.toml";
+  const std::string small = " --quiet --steps 3000 --set box.lx=40 --set box.ly=30 --set tracer.diameter=6"
+                            " --set plate.mu=1e-3 --set grains.mu_s=0";
+  ASSERT_EQ(std::system((bin + " run " + demo + " --out " + (root / "stuck").string() + small +
+                         " --set tracer.force=0.00005 >/dev/null 2>&1").c_str()), 0);
+  ASSERT_EQ(std::system((bin + " run " + demo + " --out " + (root / "pulled").string() + small +
+                         " --set tracer.force=0.5 >/dev/null 2>&1").c_str()), 0);
+  auto motion = [&](const char* run) {
+    std::ifstream in(root / run / "summary.json");
+    return nlohmann::json::parse(in).at("tracer").at("motion").get<std::string>();
+  };
+  EXPECT_EQ(motion("stuck"), "stuck");
+  EXPECT_EQ(motion("pulled"), "flowing");
+  FILE* p = popen((bin + " fit " + (root / "stuck").string() + " " + (root / "pulled").string() + " --out " +
+                   (root / "fit").string() + " 2>&1").c_str(), "r");
+  std::string text;
+  char buf[512];
+  while (std::fgets(buf, sizeof buf, p)) text += buf;
+  pclose(p);
+  EXPECT_NE(text.find("is stuck, left out"), std::string::npos) << text;
+  fs::remove_all(root);
+}

@@ -120,6 +120,11 @@ int fit_command(const std::vector<std::string>& dirs, const std::string& out, do
       const nlohmann::json s = nlohmann::json::parse(in);
       const auto& t = s.at("tracer");
       if (!t.at("V_mean").is_number() || !t.at("V_stderr").is_number()) continue;
+      // Stuck and stick-slip runs have no steady speed: they stay out of the fits.
+      if (t.contains("motion") && t.at("motion") != "flowing") {
+        std::fprintf(stderr, "fit: %s is %s, left out\n", dir.c_str(), t.at("motion").get<std::string>().c_str());
+        continue;
+      }
       const DragPoint d{s.at("phi").get<double>(), t.at("F_ex").get<double>(), t.at("V_mean").get<double>(),
                         t.at("V_stderr").get<double>()};
       by_phi[std::lround(d.phi * 1e4)].push_back(d);

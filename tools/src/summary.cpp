@@ -90,6 +90,18 @@ std::string write_summary(const Simulation& sim, const Scenario& scenario, const
         {"blocks", V.blocks},
         {"method", "MSER-5 truncation of the tracer speed series (White 1997), then the mean and the standard "
                    "error from 16 equal blocks of the remaining samples"}};
+    // Motion near the yield force: the share of steady samples in which the tracer is at
+    // rest (speed below 1e-4 d/tau, i.e. held by static friction). Under 10%: flowing; over
+    // 90%: stuck; between: stick-slip. Only flowing runs give a steady mean for the drag law.
+    std::size_t resting = 0;
+    for (std::size_t k = begin; k < end; ++k)
+      resting += std::hypot(rows[k].vx, rows[k].vy) < 1e-4;
+    const double rest_share = end > begin ? static_cast<double>(resting) / (end - begin) : NAN;
+    tracer["motion"] = !std::isfinite(rest_share) ? "unknown"
+                       : rest_share < 0.1         ? "flowing"
+                       : rest_share > 0.9         ? "stuck"
+                                                  : "stick-slip";
+    tracer["resting_fraction"] = number_or_null(rest_share);
     summary["tracer"] = tracer;
 
     const bool frictional = model.frictional_grains();
