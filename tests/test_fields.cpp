@@ -93,5 +93,13 @@ TEST(Fields, OneSampleMatchesAHandCalculationFromTheExportedState) {
   EXPECT_GT(empty, 0) << "the tracer's own bins are empty";
   EXPECT_GT(filled, 50);
   for (const char* ext : {".xmf", ".json"}) EXPECT_TRUE(fs::exists(run / ("fields/fields_700_700" + std::string(ext))));
+  // An ensemble of two identical runs averages to the same fields (per sample, per area).
+  fs::copy(run, root / "copy", fs::copy_options::recursive);
+  fs::remove_all(root / "copy/fields");
+  ASSERT_EQ(sh(kBinary + " fields " + (root / "copy").string() + " " + run.string() +
+               " --from 700 --to 700 --bin 2 --half-width 10"),
+            0);
+  const auto ensemble = read_field((root / "copy/fields/fields_700_700.h5").string(), "number_density");
+  for (int k = 0; k < 100; ++k) EXPECT_DOUBLE_EQ(ensemble[k], density[k]) << "bin " << k;
   fs::remove_all(root);
 }

@@ -45,20 +45,26 @@ void write_h5(hid_t file, const char* name, const std::vector<double>& v, int n,
 
 }  // namespace
 
-int fields_command(const std::string& dir, const FieldOptions& o) {
+int fields_command(const std::vector<std::string>& dirs, const FieldOptions& o) {
+  if (dirs.empty()) throw InputError("fields: give at least one run directory");
   if (!(o.bin > 0.0) || !(o.half_width > o.bin))
     throw InputError("fields: need bin > 0 and half-width > bin (got " + std::to_string(o.bin) + ", " +
                      std::to_string(o.half_width) + ")");
   if (o.every < 1 || o.to < o.from) throw InputError("fields: need --every >= 1 and --to >= --from");
+  const int side = static_cast<int>(std::lround(2.0 * o.half_width / o.bin));
+  Accumulators acc(side);
+  long samples = 0;
+  double tracer_diameter = 0.0, v_tracer = 0.0;
+  std::vector<std::string> sources;
+  // The ensemble: every run (seed) adds its samples to the same bins.
+  for (const std::string& dir : dirs) {
   // Forces must come from a real step, so the replay starts strictly before the window.
   ReplayedState r = replay_to(dir, std::max(o.from, 1L), o.threads, true);
   Simulation& sim = r.sim;
+  sources.push_back(r.from_path);
   if (!sim.has_tracer()) throw InputError(dir + " has no tracer: fields are taken in the tracer's frame");
-  const int side = static_cast<int>(std::lround(2.0 * o.half_width / o.bin));
-  Accumulators acc(side);
   const Model& m = sim.model();
   std::vector<ChainContact> chain;
-  long samples = 0;
   auto bin_of = [&](double x, double y) -> long {
     const int ix = static_cast<int>(std::floor((x + o.half_width) / o.bin));
     const int iy = static_cast<int>(std::floor((y + o.half_width) / o.bin));
@@ -70,7 +76,6 @@ int fields_command(const std::string& dir, const FieldOptions& o) {
     const double dy = b.y[i] - b.y[0];
     y = m.has_walls() ? dy : minimum_image(dy, m.box_y);
   };
-  std::vector<double> sample_px, sample_py, sample_mass;
   for (long step = sim.step_count(); step <= o.to; ++step) {
     if (step > sim.step_count()) sim.step();
     if (step < o.from || (step - o.from) % o.every != 0) continue;
@@ -115,6 +120,9 @@ int fields_command(const std::string& dir, const FieldOptions& o) {
       }
     }
   }
+  tracer_diameter = 2.0 * sim.bodies().radius[0];
+  v_tracer += -sim.bodies().vx[0] / dirs.size();  // the mean tracer speed at the window's end
+  }
   if (samples == 0) throw InputError("fields: no sample in the window");
 
   // Averages per bin and sample; bins no grain visited are NaN (undefined), never zero.
@@ -146,7 +154,7 @@ int fields_command(const std::string& dir, const FieldOptions& o) {
     temperature[k] = 0.5 * (fxx + fyy) / acc.count[k];  // 2D: T = <m |v-u|^2> / 2 per grain
   }
 
-  const fs::path out_dir = fs::path(dir) / "fields";
+  const fs::path out_dir = fs::path(dirs[0]) / "fields";
   fs::create_directories(out_dir);
   const std::string stem = "fields_" + std::to_string(o.from) + "_" + std::to_string(o.to);
   const std::string h5 = (out_dir / (stem + ".h5")).string();
@@ -174,8 +182,6 @@ int fields_command(const std::string& dir, const FieldOptions& o) {
         << "</DataItem>\n   </Attribute>\n";
     x << "  </Grid>\n </Domain>\n</Xdmf>\n";
   }
-  double v_tracer = 0.0;  // the tracer speed at the end of the window, for the potential-flow overlay
-  v_tracer = -sim.bodies().vx[0];
   nlohmann::ordered_json j;
   j["window"] = {o.from, o.to};
   j["samples"] = samples;
@@ -184,9 +190,10 @@ int fields_command(const std::string& dir, const FieldOptions& o) {
   j["half_width"] = o.half_width;
   j["method"] = "binning by body centre; contact virial split half to each body's bin; tracer frame; pressure "
                 "tensors positive in compression";
-  j["tracer_diameter"] = 2.0 * sim.bodies().radius[0];
+  j["runs"] = dirs;
+  j["tracer_diameter"] = tracer_diameter;
   j["tracer_speed_at_end"] = v_tracer;
-  j["replayed_from"] = r.from_path;
+  j["replayed_from"] = sources;
   write_file_atomically(out_dir / (stem + ".json"), j.dump(2) + "\n");
   const fs::path script = fs::path(DRAGSIM_SOURCE_DIR) / "tools" / "plot_fields.py";
   if (fs::exists("/usr/bin/python3") && fs::exists(script)) {

@@ -3,6 +3,7 @@
 // around the tracer, averaged over the samples of a replayed window of a run.
 #pragma once
 #include <string>
+#include <vector>
 
 namespace dragsim {
 
@@ -14,8 +15,9 @@ struct FieldOptions {
   int threads = 1;
 };
 
-// Replays DIR over the window and writes DIR/fields/fields_<from>_<to>.{h5,xmf,json}
-// (and a PNG when matplotlib is there). Returns the exit code.
-int fields_command(const std::string& dir, const FieldOptions& options);
+// Replays each run over the window (several runs: an ensemble of seeds, averaged together)
+// and writes FIRST_DIR/fields/fields_<from>_<to>.{h5,xmf,json} (and a PNG when matplotlib
+// is there). Returns the exit code.
+int fields_command(const std::vector<std::string>& dirs, const FieldOptions& options);
 
 }  // namespace dragsim

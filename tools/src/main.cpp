@@ -117,10 +117,10 @@ int main(int argc, char** argv) {
   chains_cmd->add_option("--step", chains_step, "the step")->required()->check(CLI::NonNegativeNumber);
   chains_cmd->add_option("--threads", tool_threads, "threads")->check(CLI::PositiveNumber);
 
-  std::string fields_dir;
+  std::vector<std::string> fields_dirs;
   dragsim::FieldOptions fields;
   CLI::App* fields_cmd = app.add_subcommand("fields", "fields in the tracer frame over a window, by replay");
-  fields_cmd->add_option("dir", fields_dir, "run directory")->required();
+  fields_cmd->add_option("dirs", fields_dirs, "run directories (several: an ensemble of seeds)")->required();
   fields_cmd->add_option("--from", fields.from, "first step of the window")->required()->check(CLI::NonNegativeNumber);
   fields_cmd->add_option("--to", fields.to, "last step of the window")->required()->check(CLI::NonNegativeNumber);
   fields_cmd->add_option("--every", fields.every, "steps between samples (default 100)")->check(CLI::PositiveNumber);
@@ -180,7 +180,7 @@ int main(int argc, char** argv) {
     if (*inspect_cmd) return dragsim::inspect_command(inspect_path);
     if (*export_cmd) return dragsim::export_command(export_source, export_step, export_out, export_format);
     if (*chains_cmd) return dragsim::chains_command(chains_dir, chains_step, tool_threads);
-    if (*fields_cmd) return dragsim::fields_command(fields_dir, fields);
+    if (*fields_cmd) return dragsim::fields_command(fields_dirs, fields);
     if (*surface_cmd) return dragsim::surface_command(surface_dirs, surface);
     if (*fit_cmd) return dragsim::fit_command(fit_dirs, fit_out, fit_low, fit_high);
     if (*sweep_cmd) return dragsim::sweep_command(sweep);
