@@ -1,0 +1,92 @@
+#!/usr/bin/python3
+"""The paper's drag-law figures from a reduced (or full) set of sweeps.
+Usage: plot_drag_law.py RUNS_DIR FIGURES_DIR
+  Fig. 4: F_drag/phi against V^2 (mu = 0), with the perfect-fluid lines (e = 0.92, theta0 = 80
+          degrees: 22.24 V^2; and each run's own effective e and the paper's theta0);
+  Fig. 6: F_drag against V^2 per density (mu = 1e-3) with the fits, and alpha, F0 against
+          phi_c - phi with the fitted power laws;
+  theta0 against V from the surface analyses."""
+import csv
+import glob
+import json
+import os
+import sys
+import numpy as np
+import matplotlib
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+
+runs, fig = sys.argv[1], sys.argv[2]
+
+def table(name):
+    path = os.path.join(runs, name, "results.csv")
+    return list(csv.DictReader(open(path))) if os.path.exists(path) else []
+
+# Fig. 4
+rows = table("drag_mu0")
+f, ax = plt.subplots(figsize=(6, 4.5))
+for mu, marker in (("0", "o"), ("0.2", "s")):
+    sel = [r for r in rows if r["friction"] == mu and r["V_mean"] not in ("", "nan")]
+    v = np.array([float(r["V_mean"]) for r in sel])
+    fd = np.array([float(r["F_drag_mean"]) / float(r["phi"]) for r in sel])
+    ax.plot(v ** 2, fd, marker, label=f"grains mu_s = {mu}")
+if rows:
+    vmax = max(float(r["V_mean"]) for r in rows if r["V_mean"] not in ("", "nan"))
+    x = np.linspace(0, vmax ** 2, 50)
+    ax.plot(x, 22.24 * x, "k--", label="perfect fluid, e = 0.92, theta0 = 80: 22.24 V^2")
+    summaries = [json.load(open(os.path.join(runs, "drag_mu0", r["dir"], "summary.json"))) for r in rows[:1]]
+    if summaries and "perfect_fluid" in summaries[0]:
+        k = summaries[0]["perfect_fluid"]["F_over_phi_per_V2"]
+        ax.plot(x, k * x, "k:", label=f"perfect fluid, effective e: {k:.1f} V^2")
+ax.set(xlabel="V*^2", ylabel="F*/phi", title="drag law, mu = 0 (Fig. 4)")
+ax.legend(fontsize=8)
+f.tight_layout()
+f.savefig(os.path.join(fig, "fig4_drag_law.png"), dpi=110)
+
+# Fig. 6
+rows = table("yield")
+fitfile = os.path.join(fig, "yield_fit.json")
+fits = json.load(open(fitfile)) if os.path.exists(fitfile) else {}
+f, ax = plt.subplots(1, 2, figsize=(12, 4.5))
+for phi in sorted({r["phi"] for r in rows}):
+    sel = [r for r in rows if r["phi"] == phi and r["V_mean"] not in ("", "nan")]
+    v = np.array([float(r["V_mean"]) for r in sel])
+    ax[0].plot(v ** 2, [float(r["force"]) for r in sel], "o", label=f"phi = {float(phi):.3f}")
+for d in fits.get("densities", []):
+    if d.get("ok") and d.get("alpha") is not None:
+        x = np.linspace(0, 0.09, 20)
+        ax[0].plot(x, d["F0"] + d["alpha"] * x, "-", lw=0.8)
+ax[0].set(xlabel="V*^2", ylabel="F_ex*", title="F = F0 + alpha V^2 (mu = 1e-3)")
+ax[0].legend(fontsize=8)
+crit = fits.get("critical")
+if isinstance(crit, dict):
+    dens = [d for d in fits["densities"] if d.get("ok")]
+    gap = np.array([crit["phi_c"] - d["phi"] for d in dens])
+    ax[1].loglog(gap, [d["alpha"] for d in dens], "o", label="alpha")
+    ax[1].loglog(gap, [d["F0"] for d in dens], "s", label="F0")
+    g = np.linspace(gap.min(), gap.max(), 20)
+    ax[1].loglog(g, crit["C_alpha"] * g ** -crit["beta"], "-", label=f"beta = {crit['beta']:.3f}")
+    ax[1].loglog(g, crit["C_F0"] * g ** -crit["beta_prime"], "--", label=f"beta' = {crit['beta_prime']:.3f}")
+    ax[1].set(xlabel=f"phi_c - phi (phi_c = {crit['phi_c']:.4f})", title="near jamming (Fig. 6)")
+    ax[1].legend(fontsize=8)
+f.tight_layout()
+f.savefig(os.path.join(fig, "fig6_yield.png"), dpi=110)
+
+# theta0 against V
+pts = []
+for j in glob.glob(os.path.join(fig, "surface_*.json")):
+    s = json.load(open(j))
+    if s.get("theta0_deg") is not None:
+        pts.append((s["tracer_speed_mean"], s["theta0_deg"], s.get("theta0_stderr_deg") or 0.0, "mu0.2" in j))
+f, ax = plt.subplots(figsize=(6, 4.5))
+for frictional, marker, label in ((False, "o", "frictionless"), (True, "s", "frictional")):
+    sel = [p for p in pts if p[3] == frictional]
+    if sel:
+        ax.errorbar([p[0] for p in sel], [p[1] for p in sel], yerr=[p[2] for p in sel], fmt=marker, label=label)
+ax.axhline(80, ls="--", c="k", lw=0.8)
+ax.axhline(70, ls=":", c="k", lw=0.8)
+ax.set(xlabel="V*", ylabel="theta0 (deg)", title="separation angle (paper: 80 and 70)")
+ax.legend()
+f.tight_layout()
+f.savefig(os.path.join(fig, "theta0_vs_V.png"), dpi=110)
+print("written:", ", ".join(sorted(os.listdir(fig))))
