@@ -69,6 +69,10 @@ if isinstance(crit, dict):
     ax[1].loglog(g, crit["C_F0"] * g ** -crit["beta_prime"], "--", label=f"beta' = {crit['beta_prime']:.3f}")
     ax[1].set(xlabel=f"phi_c - phi (phi_c = {crit['phi_c']:.4f})", title="near jamming (Fig. 6)")
     ax[1].legend(fontsize=8)
+else:
+    ax[1].text(0.5, 0.5, "no joint fit: it needs five densities\nwith F0 and alpha (see yield_fit.json)",
+               ha="center", va="center", transform=ax[1].transAxes)
+    ax[1].set_axis_off()
 f.tight_layout()
 f.savefig(os.path.join(fig, "fig6_yield.png"), dpi=110)
 
