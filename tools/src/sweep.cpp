@@ -73,10 +73,11 @@ Manifest read_manifest(const std::string& path) {
   }
   const toml::table* t = doc["sweep"].as_table();
   if (!t) throw InputError(path + ": no [sweep] table");
-  for (const auto& [key, node] : *t) {
+  for (const auto& entry : *t) {
+    const std::string key(entry.first.str());  // (clang 14 cannot capture structured bindings)
     static const char* known[] = {"scenario", "out", "phi", "force", "seed", "friction", "steps", "set"};
-    if (std::find_if(std::begin(known), std::end(known), [&](const char* k) { return key.str() == k; }) == std::end(known))
-      throw InputError(path + ": unknown key sweep." + std::string(key.str()));
+    if (std::find_if(std::begin(known), std::end(known), [&](const char* k) { return key == k; }) == std::end(known))
+      throw InputError(path + ": unknown key sweep." + key);
   }
   const fs::path base = fs::path(path).parent_path();
   Manifest m;
