@@ -1,0 +1,116 @@
+#!/usr/bin/python3
+"""Writes REPRODUCTION.md from a finished reduced (or full) set: each number beside the paper's.
+Usage: make_reproduction.py RUNS_DIR FIGURES_DIR OUT.md"""
+import csv
+import glob
+import json
+import os
+import sys
+import numpy as np
+
+runs, fig, out = sys.argv[1:4]
+
+def table(name):
+    p = os.path.join(runs, name, "results.csv")
+    return list(csv.DictReader(open(p))) if os.path.exists(p) else []
+
+def summary(name, d):
+    p = os.path.join(runs, name, d, "summary.json")
+    return json.load(open(p)) if os.path.exists(p) else None
+
+def num(x):
+    try:
+        v = float(x)
+        return v if np.isfinite(v) else None
+    except (TypeError, ValueError):
+        return None
+
+lines = ["# The paper, reproduced (reduced set)", "",
+         "Made by `tools/reproduce.sh` (then `tools/make_reproduction.py`): the full 210 x 105 box with",
+         "walls, MODEL.md's defaults (eta_n = 0.75, zeta = 447, dt = 0.002), **one seed** and **300 tau**",
+         "per run (150,000 steps). Error bars are block errors of one run, or bootstraps over time",
+         "blocks; the paper averaged 10 seeds. Figures are in `docs/reproduction/`.", ""]
+
+# Separation angle
+lines += ["## Separation angle (Fig. 3)", "", "| grains | runs | theta0 (deg), mean +- spread | paper |", "|---|---|---|---|"]
+for frictional, label, paper in ((False, "frictionless", "about 80"), (True, "frictional", "about 70")):
+    th = []
+    for j in glob.glob(os.path.join(fig, "surface_*.json")):
+        if ("mu0.2" in j) == frictional:
+            s = json.load(open(j))
+            if s.get("theta0_deg") is not None:
+                th.append(s["theta0_deg"])
+    if th:
+        lines.append(f"| {label} | {len(th)} | {np.mean(th):.1f} +- {np.std(th):.1f} | {paper} |")
+lines.append("")
+
+# Drag law at mu = 0
+rows = table("drag_mu0")
+lines += ["## Drag law at mu = 0 (Fig. 4): F*/phi = k V*^2 through the origin, V* < 0.3", "",
+          "| grains | points | k (fit) | perfect fluid, e = 0.92, theta0 = 80 | with the effective e |", "|---|---|---|---|---|"]
+for mu, label in (("0", "frictionless"), ("0.2", "frictional")):
+    sel = [r for r in rows if r["friction"] == mu and num(r["V_mean"]) and num(r["V_mean"]) < 0.3]
+    if not sel:
+        continue
+    v2 = np.array([num(r["V_mean"]) ** 2 for r in sel])
+    y = np.array([num(r["F_drag_mean"]) / float(r["phi"]) for r in sel])
+    k = float(np.sum(v2 * y) / np.sum(v2 * v2))
+    s = summary("drag_mu0", sel[0]["dir"])
+    keff = s["perfect_fluid"]["F_over_phi_per_V2"] if s else float("nan")
+    lines.append(f"| {label} | {len(sel)} | {k:.1f} | 22.24 | {keff:.1f} (e = {s['perfect_fluid']['e_used']:.2f}) |")
+lines.append("")
+flags = {}
+for r in rows:
+    s = summary("drag_mu0", r["dir"])
+    if s:
+        f = s["momentum_balance"]["flag"].split(":")[0]
+        flags[f] = flags.get(f, 0) + 1
+lines += [f"Momentum balance of these runs: " + ", ".join(f"{v} {k}" for k, v in flags.items()) +
+          ". Runs flagged not steady are still accelerating at 300 tau (MODEL.md: V still rises after 200 tau).", ""]
+
+# Yield force near jamming
+fitp = os.path.join(fig, "yield_fit.json")
+lines += ["## Yield force near jamming (Figs. 5-6), mu = 1e-3, frictionless grains", ""]
+if os.path.exists(fitp):
+    f = json.load(open(fitp))
+    lines += ["| phi | F0 | alpha |", "|---|---|---|"]
+    for d in f["densities"]:
+        good = d.get("ok") and d["F0"] is not None and d["alpha"] is not None
+        F0 = f"{d['F0']:.3f} +- {d['F0_err'] or float('nan'):.3f}" if good else f"n/a ({d['points']} points in the V window)"
+        al = f"{d['alpha']:.2f} +- {d['alpha_err'] or float('nan'):.2f}" if good else "n/a"
+        lines.append(f"| {d['phi']:.4f} | {F0} | {al} |")
+    c = f["critical"]
+    lines.append("")
+    if isinstance(c, dict):
+        lines += ["| | this run | paper |", "|---|---|---|",
+                  f"| phi_c | {c['phi_c']:.4f} | 0.8437 |", f"| beta | {c['beta']:.3f} | 0.277 +- 0.028 |",
+                  f"| beta' | {c['beta_prime']:.3f} | 0.312 +- 0.027 |", ""]
+    else:
+        lines += [f"Joint fit: {c}", ""]
+yrows = table("yield")
+motion = {}
+for r in yrows:
+    s = summary("yield", r["dir"])
+    if s:
+        m = s["tracer"].get("motion", "unknown")
+        motion[m] = motion.get(m, 0) + 1
+lines += ["Runs by motion: " + ", ".join(f"{v} {k}" for k, v in motion.items()) + ".", ""]
+
+# Checks
+lines += ["## Checks", "", "| scene (phi 0.76, F_ex 0.35) | V | V error |", "|---|---|---|"]
+for name, d, label in (("drag_mu0", "phi0.76_F0.35_mu0.2_seed1", "frictional grains, zeta = 447, frictional walls"),
+                       ("check_rolling", "phi0.76_F0.35_mu0.2_seed1", "frictional grains, zeta = 0.894"),
+                       ("check_walls", "phi0.76_F0.35_mu0.2_seed1", "frictional grains, frictionless walls"),
+                       ("drag_mu0", "phi0.76_F0.35_mu0_seed1", "frictionless grains, frictional walls"),
+                       ("check_walls", "phi0.76_F0.35_mu0_seed1", "frictionless grains, frictionless walls")):
+    s = summary(name, d)
+    if s:
+        t = s["tracer"]
+        lines.append(f"| {label} | {t['V_mean']:.4f} | {t['V_stderr'] or float('nan'):.4f} |")
+lines += ["", "## Figures", ""]
+for p in sorted(glob.glob(os.path.join(fig, "*.png"))):
+    if "surface_" in os.path.basename(p) and "phi0.76_F0.35" not in p:
+        continue
+    lines.append(f"- `{os.path.basename(p)}`")
+open(out, "w").write("\n".join(lines) + "\n")
+print("written", out)
