@@ -266,8 +266,26 @@ void Logger::operator()(const std::string& line) {
   std::fprintf(stderr, "%s\n", line.c_str());
 }
 
+namespace {
+int drive_run_logged(Simulation& sim, const Scenario& scenario, const RunDirectory& dir, const RunRecord& record,
+                     const DriverOptions& options, Logger& say);
+}  // namespace
+
+// A failure is also written into the run's log.txt, so a run started by a sweep (whose
+// output goes nowhere) still says why it stopped.
 int drive_run(Simulation& sim, const Scenario& scenario, const RunDirectory& dir, const RunRecord& record,
               const DriverOptions& options, Logger& say) {
+  try {
+    return drive_run_logged(sim, scenario, dir, record, options, say);
+  } catch (const std::exception& e) {
+    std::ofstream(dir.log(), std::ios::app) << "run failed: " << e.what() << "\n";
+    throw;
+  }
+}
+
+namespace {
+int drive_run_logged(Simulation& sim, const Scenario& scenario, const RunDirectory& dir, const RunRecord& record,
+                     const DriverOptions& options, Logger& say) {
   const Model& model = sim.model();
   const long target = record.target_step;
   const double small_diameter = scenario.real("grains.small_diameter");
@@ -335,5 +353,7 @@ int drive_run(Simulation& sim, const Scenario& scenario, const RunDirectory& dir
   }
   return 0;
 }
+
+}  // namespace
 
 }  // namespace dragsim
