@@ -37,22 +37,24 @@ done
 fig="$out/figures"
 mkdir -p "$fig"
 steps=$(steps_of drag_mu0_reduced)
-echo "== surface flow and separation angle (second half of each run)"
+tail=$((steps / 6))  # the last 50 tau of a 300 tau run: the least transient part
+echo "== surface flow and separation angle (last sixth of each run)"
 for d in "$out"/drag_mu0/phi*; do
   [ -f "$d/summary.json" ] || continue
-  "$bin" surface "$d" --from $((steps / 2)) --to "$steps" --every 100 --out "$fig/surface_$(basename "$d")" >/dev/null
+  "$bin" surface "$d" --from $((steps - tail)) --to "$steps" --every 100 --out "$fig/surface_$(basename "$d")" >/dev/null
 done
 echo "== fields in the tracer frame (Fig. 2)"
 for d in "$out"/drag_mu0/phi0.76_F0.35_mu0_seed1 "$out"/drag_mu0/phi0.76_F0.35_mu0.2_seed1; do
-  "$bin" fields "$d" --from $((steps / 2)) --to "$steps" --every 100 >/dev/null
+  "$bin" fields "$d" --from $((steps - tail)) --to "$steps" --every 100 >/dev/null
   cp "$d"/fields/*.png "$fig/fields_$(basename "$d").png" 2>/dev/null || true
 done
 echo "== yield-force fits (Figs. 5-6) and force chains (Fig. 5b)"
 "$bin" fit $(for d in "$out"/yield/phi*; do [ -f "$d/summary.json" ] && echo "$d"; done) --out "$fig/yield_fit"
 ysteps=$(steps_of yield_reduced)
-chain_run="$out/yield/phi0.82_F1.5_mu0_seed1"
+chain_run="$out/yield/phi0.82_F1_mu0_seed1"
 "$bin" chains "$chain_run" --step "$ysteps" >/dev/null || echo "NOTE: no force chains for $chain_run"
-cp "$chain_run/chains/step_$ysteps.png" "$fig/chains_phi0.82_F1.5.png" 2>/dev/null || true
+cp "$chain_run/chains/step_$ysteps.png" "$fig/chains_phi0.82_F1.png" 2>/dev/null || true
 echo "== plots"
 /usr/bin/python3 "$root/tools/plot_drag_law.py" "$out" "$fig"
+[ "${REPRODUCE_SMOKE:-0}" = 1 ] || /usr/bin/python3 "$root/tools/make_reproduction.py" "$out" "$fig" "$root/REPRODUCTION.md"
 echo "figures in $fig"
