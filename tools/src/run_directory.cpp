@@ -79,7 +79,7 @@ void write_file_atomically(const fs::path& path, const std::string& text) {
   }
 }
 
-int run_program(const std::vector<std::string>& argv) {
+pid_t spawn_program(const std::vector<std::string>& argv) {
   std::vector<char*> args;
   for (const std::string& a : argv) args.push_back(const_cast<char*>(a.c_str()));
   args.push_back(nullptr);
@@ -90,7 +90,12 @@ int run_program(const std::vector<std::string>& argv) {
   pid_t pid = 0;
   const int started = posix_spawn(&pid, args[0], &actions, nullptr, args.data(), environ);
   posix_spawn_file_actions_destroy(&actions);
-  if (started != 0) return -1;
+  return started == 0 ? pid : -1;
+}
+
+int run_program(const std::vector<std::string>& argv) {
+  const pid_t pid = spawn_program(argv);
+  if (pid < 0) return -1;
   int status = 0;
   if (waitpid(pid, &status, 0) < 0) return -1;
   return WIFEXITED(status) ? WEXITSTATUS(status) : -1;

@@ -3,6 +3,8 @@
 //   checkpoints/   step_<12 digits>.h5    events/    events.dse (one stream)
 //   tracer.csv     samples                summary.json, log.txt
 #pragma once
+#include <sys/types.h>
+
 #include <filesystem>
 #include <nlohmann/json.hpp>
 #include <string>
@@ -48,5 +50,7 @@ void write_file_atomically(const std::filesystem::path& path, const std::string&
 // Runs a program with these arguments (no shell, so paths are never interpreted), output
 // discarded; returns its exit status, or -1 when it could not start.
 int run_program(const std::vector<std::string>& argv);
+// The same without waiting: the child's pid, or -1 when it could not start.
+pid_t spawn_program(const std::vector<std::string>& argv);
 
 }  // namespace dragsim

@@ -25,8 +25,6 @@
 #include "tools/src/run_directory.hpp"
 #include "tools/src/scenario.hpp"
 
-extern char** environ;
-
 namespace dragsim {
 namespace fs = std::filesystem;
 
@@ -116,19 +114,11 @@ class Pool {
     std::size_t next = 0;
     while (next < jobs.size() || !running.empty()) {
       while (next < jobs.size() && static_cast<int>(running.size()) < workers_) {
-        std::vector<char*> argv;
-        for (const std::string& a : jobs[next]) argv.push_back(const_cast<char*>(a.c_str()));
-        argv.push_back(nullptr);
-        posix_spawn_file_actions_t actions;
-        posix_spawn_file_actions_init(&actions);
-        posix_spawn_file_actions_addopen(&actions, STDOUT_FILENO, "/dev/null", O_WRONLY, 0);
-        posix_spawn_file_actions_addopen(&actions, STDERR_FILENO, "/dev/null", O_WRONLY, 0);
-        pid_t pid = 0;
-        if (posix_spawn(&pid, argv[0], &actions, nullptr, argv.data(), environ) == 0)
+        const pid_t pid = spawn_program(jobs[next]);
+        if (pid > 0)
           running[pid] = names[next];
         else
           failures_.push_back(names[next] + ": could not start");
-        posix_spawn_file_actions_destroy(&actions);
         ++next;
       }
       int status = 0;
