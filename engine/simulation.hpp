@@ -86,6 +86,12 @@ class Simulation {
   // Over touching pairs and walls; `body` (optional) gets one body of the worst contact.
   double largest_overlap(std::uint32_t* body = nullptr) const;
   long touching_pairs() const;
+  // Minimum-image separation r_i - r_j (periodic x, and y when periodic).
+  void separation(std::uint32_t i, std::uint32_t j, double& dx, double& dy) const {
+    dx = minimum_image(bodies_.x[i] - bodies_.x[j], model_.box_x);
+    const double dy_raw = bodies_.y[i] - bodies_.y[j];
+    dy = model_.y_boundary == YBoundary::periodic ? minimum_image(dy_raw, model_.box_y) : dy_raw;
+  }
   // Contacts that formed or broke in the last step, pairs in canonical order then walls.
   void contact_changes(std::vector<ContactChange>& out) const;
   // Every contact now, as "begin" records in the same order (the start of a stream).
@@ -106,12 +112,7 @@ class Simulation {
   template <bool Friction> void evaluate_pair_forces();
   void restore_touching_flags();
   void rebuild_contacts();
-  // Minimum-image separation r_i - r_j (periodic x, and y when periodic).
-  void separation(std::uint32_t i, std::uint32_t j, double& dx, double& dy) const {
-    dx = minimum_image(bodies_.x[i] - bodies_.x[j], model_.box_x);
-    const double dy_raw = bodies_.y[i] - bodies_.y[j];
-    dy = model_.y_boundary == YBoundary::periodic ? minimum_image(dy_raw, model_.box_y) : dy_raw;
-  }
+
   void evaluate_forces();
   template <bool PlateFriction> void half_kick();
   template <bool PlateFriction> bool kick_drift();

@@ -63,19 +63,13 @@ int fields_command(const std::vector<std::string>& dirs, const FieldOptions& o) 
   Simulation& sim = r.sim;
   sources.push_back(r.from_path);
   if (!sim.has_tracer()) throw InputError(dir + " has no tracer: fields are taken in the tracer's frame");
-  const Model& m = sim.model();
   std::vector<ChainContact> chain;
   auto bin_of = [&](double x, double y) -> long {
     const int ix = static_cast<int>(std::floor((x + o.half_width) / o.bin));
     const int iy = static_cast<int>(std::floor((y + o.half_width) / o.bin));
     return (ix < 0 || iy < 0 || ix >= side || iy >= side) ? -1L : static_cast<long>(iy) * side + ix;
   };
-  auto relative = [&](std::size_t i, double& x, double& y) {
-    const Bodies& b = sim.bodies();
-    x = minimum_image(b.x[i] - b.x[0], m.box_x);
-    const double dy = b.y[i] - b.y[0];
-    y = m.has_walls() ? dy : minimum_image(dy, m.box_y);
-  };
+  auto relative = [&](std::size_t i, double& x, double& y) { sim.separation(i, 0, x, y); };
   for (long step = sim.step_count(); step <= o.to; ++step) {
     if (step > sim.step_count()) sim.step();
     if (step < o.from || (step - o.from) % o.every != 0) continue;
@@ -101,9 +95,7 @@ int fields_command(const std::vector<std::string>& dirs, const FieldOptions& o) 
     for (const ChainContact& c : chain) {
       if (c.first == 0 || c.second == 0) continue;  // the tracer's own contacts: surface, not bulk
       double dx, dy;
-      dx = minimum_image(b.x[c.first] - b.x[c.second], m.box_x);
-      dy = b.y[c.first] - b.y[c.second];
-      if (!m.has_walls()) dy = minimum_image(dy, m.box_y);
+      sim.separation(c.first, c.second, dx, dy);
       const double r = std::sqrt(dx * dx + dy * dy);
       const double nx = dx / r, ny = dy / r, tx = -ny, ty = nx;
       const double fx = c.normal_force * nx + c.tangential_force * tx;  // on first, from second

@@ -237,9 +237,8 @@ int chains_command(const std::string& dir, long step, int threads) {
     std::ofstream out(path);
     out << std::setprecision(17) << "first,second,normal_force,tangential_force,x1,y1,x2,y2\n";
     for (const ChainContact& c : chain) {
-      const double dx = minimum_image(b.x[c.second] - b.x[c.first], sim.model().box_x);
-      const double dy_raw = b.y[c.second] - b.y[c.first];
-      const double dy = sim.model().has_walls() ? dy_raw : minimum_image(dy_raw, sim.model().box_y);
+      double dx, dy;
+      sim.separation(c.second, c.first, dx, dy);
       out << c.first << "," << c.second << "," << c.normal_force << "," << c.tangential_force << "," << b.x[c.first]
           << "," << b.y[c.first] << "," << b.x[c.first] + dx << "," << b.y[c.first] + dy << "\n";
     }

@@ -90,8 +90,8 @@ int surface_command(const std::vector<std::string>& dirs, const SurfaceOptions& 
       if (step < o.from || (step - o.from) % o.every != 0) continue;
       const double vtx = b.vx[0], vty = b.vy[0];
       for (std::size_t i = 1; i < b.size(); ++i) {
-        const double x = minimum_image(b.x[i] - b.x[0], sim.model().box_x);
-        const double y = sim.model().has_walls() ? b.y[i] - b.y[0] : minimum_image(b.y[i] - b.y[0], sim.model().box_y);
+        double x, y;
+        sim.separation(static_cast<std::uint32_t>(i), 0, x, y);
         const double r = std::sqrt(x * x + y * y);
         if (r < r_in || r > r_out) continue;
         double th = std::atan2(y, x);
@@ -110,8 +110,8 @@ int surface_command(const std::vector<std::string>& dirs, const SurfaceOptions& 
       for (const ChainContact& c : chain) {
         if (c.first != 0) break;  // the tracer's pairs come first (it is body 0)
         const std::uint32_t j = c.second;
-        const double x = minimum_image(b.x[j] - b.x[0], sim.model().box_x);
-        const double y = sim.model().has_walls() ? b.y[j] - b.y[0] : minimum_image(b.y[j] - b.y[0], sim.model().box_y);
+        double x, y;
+        sim.separation(j, 0, x, y);
         const double th = std::fabs(std::atan2(y, x));
         const int k = std::min(o.bins - 1, static_cast<int>(th / (M_PI / o.bins)));
         current.force[k] += c.normal_force;  // repulsive normal force the grain presses with
