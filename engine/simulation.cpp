@@ -5,6 +5,8 @@
 // rebuilds; no libm call but sqrt on the state path (exp is taken once, at setup).
 #include "engine/simulation.hpp"
 
+#include "engine/pair_forces.hpp"
+
 #include <algorithm>
 #include <cmath>
 #include <cstring>
@@ -156,71 +158,23 @@ template <bool Friction>
 void Simulation::evaluate_pair_forces() {
   const long pairs = static_cast<long>(contacts_.size());
   const Bodies& b = bodies_;
-  const std::uint32_t* first = contacts_.first.data();
-  const std::uint32_t* second = contacts_.second.data();
-  double* spring = contacts_.tangential_spring.data();
-  std::uint8_t* touch = contacts_.touching.data();
-  const double kn = model_.normal_stiffness, eta_n = model_.normal_damping;
-  const double kt = model_.tangential_stiffness, eta_t = model_.tangential_damping;
-  const double mu = model_.grain_friction, dt = model_.dt;
-  const double lx = model_.box_x, ly = model_.box_y;
-  const bool periodic_y = model_.y_boundary == YBoundary::periodic;
-  const bool clip = model_.clip_normal_force;
-
+  PairForceArgs a{b.x.data(), b.y.data(), b.vx.data(), b.vy.data(), b.omega.data(), b.radius.data(),
+                  contacts_.first.data(), contacts_.second.data(), contacts_.tangential_spring.data(),
+                  contacts_.touching.data(), pair_fx_.data(), pair_fy_.data(), pair_ft_.data(),
+                  model_.normal_stiffness, model_.normal_damping, model_.tangential_stiffness,
+                  model_.tangential_damping, model_.grain_friction, model_.dt, model_.box_x, model_.box_y,
+                  model_.y_boundary == YBoundary::periodic, model_.clip_normal_force};
+  const bool vector = kernel_ == PairKernel::avx2;
+  // Blocks of whole vectors: every pair is computed alone, so any split gives the same bits.
+  constexpr long kBlock = 256;
+  const long blocks = (pairs + kBlock - 1) / kBlock;
 #pragma omp parallel for num_threads(threads_) schedule(static)
-  for (long k = 0; k < pairs; ++k) {
-    const std::uint32_t i = first[k], j = second[k];
-    const double dx = minimum_image(b.x[i] - b.x[j], lx);
-    const double dy_raw = b.y[i] - b.y[j];
-    const double dy = periodic_y ? minimum_image(dy_raw, ly) : dy_raw;
-    const double reach = b.radius[i] + b.radius[j];
-    const double r2 = dx * dx + dy * dy;
-    const std::uint8_t touching = r2 < reach * reach;
-    if (!touching) {
-      // Most candidate pairs stay apart; their buffers already hold +0, so write only when
-      // the pair has just parted (the force becomes exactly +0 and the spring forgets), or
-      // to clear last step's change flag.
-      const std::uint8_t was = touch[k];
-      if (was) {
-        touch[k] = static_cast<std::uint8_t>((was & 1u) << 1);
-        if (was & 1u) {
-          pair_fx_[k] = 0.0;
-          pair_fy_[k] = 0.0;
-          if (Friction) {
-            pair_ft_[k] = 0.0;
-            spring[k] = 0.0;
-          }
-        }
-      }
-      continue;
-    }
-    touch[k] = static_cast<std::uint8_t>(1u | ((touch[k] & 1u) ^ 1u) << 1);
-    const double r = std::sqrt(r2);
-    // Coincident centres have no normal; push along +x rather than divide by zero.
-    const double nx = r > 0.0 ? dx / r : 1.0, ny = r > 0.0 ? dy / r : 0.0;
-    const double overlap = reach - r;
-    const double dvx = b.vx[i] - b.vx[j], dvy = b.vy[i] - b.vy[j];
-    double fn = kn * overlap - eta_n * (dvx * nx + dvy * ny);
-    if (clip && fn < 0.0) fn = 0.0;
-    double fx = fn * nx, fy = fn * ny;
-    if (Friction) {
-      // t = e_z x n; contact-point slip v_t = v_ij . t - (R_i w_i + R_j w_j).
-      const double tx = -ny, ty = nx;
-      const double slip = dvx * tx + dvy * ty - (b.radius[i] * b.omega[i] + b.radius[j] * b.omega[j]);
-      double xi = spring[k] + slip * dt;
-      double ft = -kt * xi - eta_t * slip;
-      const double limit = mu * std::fabs(fn);
-      if (std::fabs(ft) > limit) {  // sliding: Coulomb force, spring rescaled (Cundall-Strack)
-        ft = ft > 0.0 ? limit : -limit;
-        xi = -(ft + eta_t * slip) / kt;
-      }
-      spring[k] = xi;
-      pair_ft_[k] = ft;
-      fx += ft * tx;
-      fy += ft * ty;
-    }
-    pair_fx_[k] = fx;
-    pair_fy_[k] = fy;
+  for (long q = 0; q < blocks; ++q) {
+    const long begin = q * kBlock, end = std::min(pairs, begin + kBlock);
+    if (vector)
+      pair_forces_avx2<Friction>(a, begin, end);
+    else
+      pair_forces_scalar<Friction>(a, begin, end);
   }
 }
 

@@ -7,6 +7,7 @@
 #include "engine/bodies.hpp"
 #include "engine/contact_list.hpp"
 #include "engine/model.hpp"
+#include "engine/pair_forces.hpp"
 
 namespace dragsim {
 
@@ -69,6 +70,9 @@ class Simulation {
   // A constant extra force on one body (the tracer's F_ex is one; tests add loads).
   void add_external_force(std::uint32_t body, double fx, double fy);
   void set_threads(int threads) { threads_ = threads < 1 ? 1 : threads; }
+  // The pair loop's implementation (bitwise equal results; automatic picks AVX2 if present).
+  void set_pair_kernel(PairKernel kernel) { kernel_ = resolve_pair_kernel(kernel); }
+  PairKernel pair_kernel() const { return kernel_; }
 
   const Model& model() const { return model_; }
   const Bodies& bodies() const { return bodies_; }
@@ -121,6 +125,7 @@ class Simulation {
   Bodies bodies_;
   bool has_tracer_;
   int threads_;
+  PairKernel kernel_ = resolve_pair_kernel(PairKernel::automatic);
   long step_ = 0;
   ContactList contacts_;
   // Per-pair force buffer (canonical pair order), gathered per body in a fixed order.

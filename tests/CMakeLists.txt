@@ -26,6 +26,8 @@ endif()
 # Benchmarks (tests/bench/): built, never run by ctest.
 add_executable(dragsim_work_precision ${CMAKE_CURRENT_SOURCE_DIR}/bench/work_precision.cpp)
 target_link_libraries(dragsim_work_precision PRIVATE dragsim_app)
+add_executable(dragsim_step_profile ${CMAKE_CURRENT_SOURCE_DIR}/bench/step_profile.cpp)
+target_link_libraries(dragsim_step_profile PRIVATE dragsim_app)
 
 # A sweep through a real single-node Slurm (root, slurm-wlm and munge); skipped with a notice
 # (exit 77) where those are missing.

@@ -4,6 +4,7 @@
 // update the golden values here, visibly, in review.
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <cstdio>
 #include <map>
 #include <string>
@@ -168,4 +169,84 @@ TEST(Determinism, RestoredEngineReportsTheSameContactChanges) {
   EXPECT_GT(changes, 10) << "the scene must actually make and break contacts";
   EXPECT_EQ(reference.state_digest(), restored.state_digest());
   std::printf("contact changes compared: %ld (walls %ld)\n", changes, wall_changes);
+}
+
+// The AVX2 pair loop performs the scalar loop's IEEE operations lane by lane, so the two
+// must agree to the bit: states, contact changes and the per-pair forces of force chains,
+// step by step, in every CI scene and with the normal force clipped.
+TEST(Determinism, VectorPairLoopIsBitwiseTheScalarLoop) {
+  if (!cpu_has_avx2()) GTEST_SKIP() << "this CPU has no AVX2: only the scalar pair loop runs here";
+  std::vector<std::pair<std::string, std::vector<std::string>>> scenes;
+  for (const CiScene& scene : ci_scenes()) scenes.push_back({scene.name, scene.overrides});
+  scenes.push_back({"clipped normal force", {"contact.clip_normal=true"}});
+  for (const auto& [name, overrides] : scenes) {
+    Scenario s;
+    for (const auto& o : kCommon) s.apply_override(o);
+    for (const auto& o : overrides) s.apply_override(o);
+    const SceneSetup setup = build_scene(s, "");
+    Simulation scalar(s.model(), setup.bodies, setup.has_tracer, 1);
+    Simulation vector(s.model(), setup.bodies, setup.has_tracer, 2);
+    scalar.set_pair_kernel(PairKernel::scalar);
+    vector.set_pair_kernel(PairKernel::avx2);
+    ASSERT_EQ(vector.pair_kernel(), PairKernel::avx2);
+    std::vector<ContactChange> a, b;
+    std::vector<ChainContact> ca, cb;
+    long changes = 0;
+    for (int k = 1; k <= 2000; ++k) {
+      scalar.step();
+      vector.step();
+      scalar.contact_changes(a);
+      vector.contact_changes(b);
+      ASSERT_EQ(a.size(), b.size()) << name << ", step " << k;
+      changes += a.size();
+      if (k % 100 == 0) {
+        ASSERT_EQ(scalar.state_digest(), vector.state_digest()) << name << ", step " << k;
+        scalar.force_chain(ca);
+        vector.force_chain(cb);
+        ASSERT_EQ(ca.size(), cb.size());
+        for (std::size_t e = 0; e < ca.size(); ++e) {
+          ASSERT_EQ(ca[e].normal_force, cb[e].normal_force) << name << ", step " << k;
+          ASSERT_EQ(ca[e].tangential_force, cb[e].tangential_force) << name << ", step " << k;
+        }
+      }
+    }
+    EXPECT_GT(changes, 10) << name << ": contacts must form and break";
+  }
+}
+
+// Corner cases of the vector loop, on a hand-built scene: two grains on the same centre
+// (no normal: pushed along +x), pairs across the periodic seams in x and y, a grain alone,
+// and pair counts that leave a scalar tail.
+TEST(Determinism, VectorPairLoopCornerCasesMatchTheScalarLoop) {
+  if (!cpu_has_avx2()) GTEST_SKIP() << "this CPU has no AVX2: only the scalar pair loop runs here";
+  Model m;
+  m.box_x = 20;
+  m.box_y = 20;
+  m.y_boundary = YBoundary::periodic;
+  m.rolling_resistance = 0.0;
+  Bodies b;
+  b.add(5.0, 5.0, 1.0, 1.0);
+  b.add(5.0, 5.0, 1.0, 1.0);      // same centre as the first
+  b.add(0.2, 10.0, 1.0, 1.0);     // touches the next one across x = 0
+  b.add(19.5, 10.0, 1.4, 1.96);
+  b.add(10.0, 0.1, 1.0, 1.0);     // touches the next one across y = 0
+  b.add(10.0, 19.3, 1.4, 1.96);
+  b.add(15.0, 15.0, 1.0, 1.0);    // alone
+  b.add(12.0, 12.0, 1.0, 1.0);
+  b.add(12.9, 12.1, 1.0, 1.0);
+  for (std::size_t i = 0; i < b.size(); ++i) {
+    b.vx[i] = 0.01 * static_cast<double>(i % 3) - 0.01;
+    b.vy[i] = 0.007 * static_cast<double>(i % 2);
+    b.omega[i] = 0.003 * static_cast<double>(i);
+  }
+  Simulation scalar(m, b, false, 1), vector(m, b, false, 1);
+  scalar.set_pair_kernel(PairKernel::scalar);
+  vector.set_pair_kernel(PairKernel::avx2);
+  EXPECT_GE(scalar.touching_pairs(), 4);
+  for (int k = 1; k <= 3000; ++k) {
+    scalar.step();
+    vector.step();
+    ASSERT_EQ(scalar.state_digest(), vector.state_digest()) << "step " << k;
+  }
+  EXPECT_TRUE(std::isfinite(vector.kinetic_energy()));
 }

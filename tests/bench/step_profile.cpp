@@ -1,0 +1,49 @@
+// Step-loop profile of one scene: timing of the bare engine step (no output), the contact
+// list's shape (candidate pairs and touching pairs per body, rebuilds), and the digest, so
+// that a kernel change can be timed and checked for identical bits in one run.
+//   [DRAGSIM_PAIR_KERNEL=scalar] dragsim_step_profile SCENARIO.toml [INITIAL|-] [steps] [threads]
+#include <chrono>
+#include <cstdio>
+#include <cstdlib>
+#include <string>
+#include <algorithm>
+#include <vector>
+
+#include "engine/simulation.hpp"
+#include "tools/src/scenario.hpp"
+#include "tools/src/scene_setup.hpp"
+
+using namespace dragsim;
+
+int main(int argc, char** argv) {
+  if (argc < 2) {
+    std::fprintf(stderr, "usage: %s SCENARIO.toml [INITIAL|-] [steps] [threads]\n", argv[0]);
+    return 2;
+  }
+  const Scenario scenario = Scenario::from_file(argv[1]);
+  const std::string initial = argc > 2 && std::string(argv[2]) != "-" ? argv[2] : "";
+  const long steps = argc > 3 ? std::atol(argv[3]) : 3000;
+  const int threads = argc > 4 ? std::atoi(argv[4]) : 1;
+  SceneSetup setup = build_scene(scenario, initial);
+  Simulation sim(scenario.model(), std::move(setup.bodies), setup.has_tracer, threads);
+  const char* kernel = std::getenv("DRAGSIM_PAIR_KERNEL");  // scalar | avx2 (default: automatic)
+  if (kernel && std::string(kernel) == "scalar") sim.set_pair_kernel(PairKernel::scalar);
+  sim.run(100);  // warm caches and the first rebuilds
+  const long rebuilds0 = sim.contacts().rebuild_count();
+  const auto t0 = std::chrono::steady_clock::now();
+  sim.run(steps);
+  const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  const double n = static_cast<double>(sim.bodies().size());
+  std::printf("kernel %s  bodies %.0f  ns/particle-step %.2f  pairs/body %.2f  touching/body %.2f  rebuilds %ld  digest %016llx\n",
+              pair_kernel_name(sim.pair_kernel()), n, 1e9 * s / (steps * n), sim.contacts().size() / n, sim.touching_pairs() / n,
+              sim.contacts().rebuild_count() - rebuilds0, static_cast<unsigned long long>(sim.state_digest()));
+  {
+    const auto& c = sim.contacts();
+    std::vector<long> gap;
+    for (std::size_t k = 0; k < c.size(); ++k) gap.push_back(static_cast<long>(c.second[k]) - static_cast<long>(c.first[k]));
+    std::sort(gap.begin(), gap.end());
+    if (!gap.empty())
+      std::printf("partner id gap: median %ld, 90%% %ld, max %ld\n", gap[gap.size() / 2], gap[gap.size() * 9 / 10], gap.back());
+  }
+  return 0;
+}
