@@ -208,17 +208,33 @@ constexpr double kSign[2] = {1.0, -1.0};
 }  // namespace
 
 void Simulation::evaluate_forces() {
-  const bool friction = model_.frictional_grains();
+  const bool friction = model_.frictional_grains(), walls = model_.has_walls();
   if (friction)
     evaluate_pair_forces<true>();
   else
     evaluate_pair_forces<false>();
+  // The gather, compiled for each combination so that its loop carries no dead branches.
+  if (friction && walls) gather_forces<true, true>();
+  else if (friction) gather_forces<true, false>();
+  else if (walls) gather_forces<false, true>();
+  else gather_forces<false, false>();
+  if (has_tracer_) {
+    tracer_contact_x_ = bodies_.fx[0];
+    tracer_contact_y_ = bodies_.fy[0];
+  }
+  for (const ExternalForce& e : external_) {
+    bodies_.fx[e.body] += e.fx;
+    bodies_.fy[e.body] += e.fy;
+  }
+}
 
+template <bool Friction, bool Walls>
+void Simulation::gather_forces() {
+  constexpr bool friction = Friction, walls = Walls;
   Bodies& b = bodies_;
   const long n = static_cast<long>(b.size());
   const std::uint32_t* offsets = contacts_.offsets.data();
   const std::uint32_t* incident = contacts_.incident.data();
-  const bool walls = model_.has_walls();
   const double ly = model_.box_y;
 
 #pragma omp parallel for num_threads(threads_) schedule(static)
@@ -268,14 +284,6 @@ void Simulation::evaluate_forces() {
     b.fx[i] = fx;
     b.fy[i] = fy;
     b.torque[i] = torque;
-  }
-  if (has_tracer_) {
-    tracer_contact_x_ = b.fx[0];
-    tracer_contact_y_ = b.fy[0];
-  }
-  for (const ExternalForce& e : external_) {
-    b.fx[e.body] += e.fx;
-    b.fy[e.body] += e.fy;
   }
 }
 

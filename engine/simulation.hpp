@@ -118,6 +118,8 @@ class Simulation {
   void rebuild_contacts();
 
   void evaluate_forces();
+  // Per body, its pair forces by ascending partner id, then walls and torque.
+  template <bool Friction, bool Walls> void gather_forces();
   template <bool PlateFriction> void half_kick();
   template <bool PlateFriction> bool kick_drift();
 
