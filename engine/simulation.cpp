@@ -8,11 +8,21 @@
 #include "engine/pair_forces.hpp"
 
 #include <algorithm>
+#include <array>
+#include <bit>
+#include <map>
 #include <cmath>
 #include <cstring>
 #include <stdexcept>
 
+#include <omp.h>
+
 namespace dragsim {
+
+namespace {
+// The calling thread's index in its team (0 outside a parallel region).
+std::size_t thread_index() { return static_cast<std::size_t>(omp_get_thread_num()); }
+}  // namespace
 
 Simulation::Simulation(const Model& model, Bodies bodies, bool has_tracer, int threads)
     : Simulation(model, std::move(bodies), has_tracer, threads, RestoreTag{}) {
@@ -44,33 +54,44 @@ Simulation::Simulation(const Model& model, Bodies bodies, bool has_tracer, int t
   if (model_.has_walls()) wall_fx_.assign(n, 0.0);
   if (model_.has_plate_friction()) plate_fx_.assign(n, 0.0);
   if (model_.has_walls()) wall_touching_.assign(n, 0);
-  spin_decay_.resize(n);
-  spin_gain_.resize(n);
+  if (has_tracer_ && model_.tracer_drive == TracerDrive::velocity)
+    bodies_.inv_mass[0] = 0.0;  // prescribed velocity: contact forces do not move it
+  // The kick's per-body constants, shared by all bodies that have the same bits (two
+  // grain sizes and the tracer in MODEL.md's scenes): the kicks then read a 4-byte class
+  // instead of 32 bytes per body, and the values, so the bits, are the same.
   const double h = 0.5 * model_.dt;
+  std::map<std::array<std::uint64_t, 4>, std::uint32_t> classes;
+  kick_class_.resize(n);
   for (std::size_t b = 0; b < n; ++b) {
-    bodies_.inv_mass[b] = 1.0 / bodies_.mass[b];
+    if (!(has_tracer_ && b == 0 && model_.tracer_drive == TracerDrive::velocity))
+      bodies_.inv_mass[b] = 1.0 / bodies_.mass[b];
+    KickFactors f{bodies_.inv_mass[b], bodies_.mass[b], 1.0, 0.0};
     double zeta = model_.rolling_resistance;
     const bool tracer = has_tracer_ && b == 0;
     if (tracer && model_.tracer_rotation == TracerRotation::free) zeta = 0.0;
-    if (tracer && model_.tracer_rotation == TracerRotation::fixed) {
-      spin_decay_[b] = 0.0;  // omega stays exactly zero
-      spin_gain_[b] = 0.0;
-      bodies_.omega[b] = 0.0;
-      continue;
-    }
     const double inertia = bodies_.inertia[b];
-    if (zeta > 0.0) {
+    if (tracer && model_.tracer_rotation == TracerRotation::fixed) {
+      f.spin_decay = 0.0;  // omega stays exactly zero
+      f.spin_gain = 0.0;
+      bodies_.omega[b] = 0.0;
+    } else if (zeta > 0.0) {
       // Exact solution of I dw/dt = T - zeta w over h with T held fixed (MODEL.md).
-      const double decay = std::exp(-zeta * h / inertia);
-      spin_decay_[b] = decay;
-      spin_gain_[b] = (1.0 - decay) / zeta;
+      f.spin_decay = std::exp(-zeta * h / inertia);
+      f.spin_gain = (1.0 - f.spin_decay) / zeta;
     } else {
-      spin_decay_[b] = 1.0;  // the zeta -> 0 limit, taken explicitly
-      spin_gain_[b] = h / inertia;
+      f.spin_decay = 1.0;  // the zeta -> 0 limit, taken explicitly
+      f.spin_gain = h / inertia;
     }
+    const std::array<std::uint64_t, 4> key = {std::bit_cast<std::uint64_t>(f.inv_mass), std::bit_cast<std::uint64_t>(f.mass),
+                                              std::bit_cast<std::uint64_t>(f.spin_decay),
+                                              std::bit_cast<std::uint64_t>(f.spin_gain)};
+    const auto [it, added] = classes.emplace(key, static_cast<std::uint32_t>(kick_factors_.size()));
+    if (added) kick_factors_.push_back(f);
+    kick_class_[b] = it->second;
   }
+  kick_class_.shrink_to_fit();
+  kick_factors_.shrink_to_fit();
   if (has_tracer_ && model_.tracer_drive == TracerDrive::velocity) {
-    bodies_.inv_mass[0] = 0.0;  // prescribed velocity: contact forces do not move it
     bodies_.vx[0] = -model_.tracer_velocity;
     bodies_.vy[0] = 0.0;
   }
@@ -168,7 +189,7 @@ void Simulation::evaluate_pair_forces() {
   // Blocks of whole vectors: every pair is computed alone, so any split gives the same bits.
   constexpr long kBlock = 256;
   const long blocks = (pairs + kBlock - 1) / kBlock;
-#pragma omp parallel for num_threads(threads_) schedule(static)
+#pragma omp for schedule(static)
   for (long q = 0; q < blocks; ++q) {
     const long begin = q * kBlock, end = std::min(pairs, begin + kBlock);
     if (vector)
@@ -218,13 +239,16 @@ void Simulation::evaluate_forces() {
   else if (friction) gather_forces<true, false>();
   else if (walls) gather_forces<false, true>();
   else gather_forces<false, false>();
-  if (has_tracer_) {
-    tracer_contact_x_ = bodies_.fx[0];
-    tracer_contact_y_ = bodies_.fy[0];
-  }
-  for (const ExternalForce& e : external_) {
-    bodies_.fx[e.body] += e.fx;
-    bodies_.fy[e.body] += e.fy;
+#pragma omp single
+  {
+    if (has_tracer_) {
+      tracer_contact_x_ = bodies_.fx[0];
+      tracer_contact_y_ = bodies_.fy[0];
+    }
+    for (const ExternalForce& e : external_) {
+      bodies_.fx[e.body] += e.fx;
+      bodies_.fy[e.body] += e.fy;
+    }
   }
 }
 
@@ -237,7 +261,7 @@ void Simulation::gather_forces() {
   const std::uint32_t* incident = contacts_.incident.data();
   const double ly = model_.box_y;
 
-#pragma omp parallel for num_threads(threads_) schedule(static)
+#pragma omp for schedule(static)
   for (long i = 0; i < n; ++i) {
     double fx = 0.0, fy = 0.0, ft_sum = 0.0;
     for (std::uint32_t e = offsets[i]; e < offsets[i + 1]; ++e) {
@@ -292,14 +316,13 @@ namespace {
 // One half-kick of body i over h: rolling resistance exactly, then the translational kick
 // with MODEL.md's plate-friction rule. Returns the plate's x-force on the body.
 template <bool PlateFriction>
-inline double kick_body(Bodies& b, long i, double h, double plate_dv, const double* spin_decay,
-                        const double* spin_gain) {
-  b.omega[i] = b.omega[i] * spin_decay[i] + b.torque[i] * spin_gain[i];
+inline double kick_body(Bodies& b, long i, double h, double plate_dv, const KickFactors& f) {
+  b.omega[i] = b.omega[i] * f.spin_decay + b.torque[i] * f.spin_gain;
   // A prescribed velocity has inv_mass 0: the kick adds exactly 0 and plate friction skips it.
-  double vx = b.vx[i] + h * b.fx[i] * b.inv_mass[i];
-  double vy = b.vy[i] + h * b.fy[i] * b.inv_mass[i];
+  double vx = b.vx[i] + h * b.fx[i] * f.inv_mass;
+  double vy = b.vy[i] + h * b.fy[i] * f.inv_mass;
   double plate_x = 0.0;
-  if (PlateFriction && b.inv_mass[i] != 0.0) {
+  if (PlateFriction && f.inv_mass != 0.0) {
     // Remove min(mu g h, |v_pred|) along v_pred: never reverses a velocity, and holds a
     // body at rest under small forces (static friction).
     const double speed = std::sqrt(vx * vx + vy * vy);
@@ -312,7 +335,7 @@ inline double kick_body(Bodies& b, long i, double h, double plate_dv, const doub
       vx -= scale * vx;
       vy -= scale * vy;
     }
-    plate_x = b.mass[i] * (vx - pred_x) / h;
+    plate_x = f.mass * (vx - pred_x) / h;
   }
   b.vx[i] = vx;
   b.vy[i] = vy;
@@ -327,11 +350,11 @@ void Simulation::half_kick() {
   const long n = static_cast<long>(b.size());
   const double h = 0.5 * model_.dt;
   const double plate_dv = model_.plate_friction * model_.gravity * h;  // mu g h
-  const double* decay = spin_decay_.data();
-  const double* gain = spin_gain_.data();
-#pragma omp parallel for num_threads(threads_) schedule(static)
+  const KickFactors* factors = kick_factors_.data();
+  const std::uint32_t* kind = kick_class_.data();
+#pragma omp for schedule(static) nowait
   for (long i = 0; i < n; ++i) {
-    const double plate_x = kick_body<PlateFriction>(b, i, h, plate_dv, decay, gain);
+    const double plate_x = kick_body<PlateFriction>(b, i, h, plate_dv, factors[kind[i]]);
     if (PlateFriction) plate_fx_[i] = plate_x;
   }
 }
@@ -346,17 +369,17 @@ bool Simulation::kick_drift() {
   const double h = 0.5 * model_.dt, dt = model_.dt, lx = model_.box_x, ly = model_.box_y;
   const double plate_dv = model_.plate_friction * model_.gravity * h;
   const bool periodic_y = model_.y_boundary == YBoundary::periodic;
-  const double* decay = spin_decay_.data();
-  const double* gain = spin_gain_.data();
+  const KickFactors* factors = kick_factors_.data();
+  const std::uint32_t* kind = kick_class_.data();
   const double* x0 = contacts_.reference_x().data();
   const double* y0 = contacts_.reference_y().data();
   const std::int32_t* ix0 = contacts_.reference_image_x().data();
   const std::int32_t* iy0 = contacts_.reference_image_y().data();
   const long first_grain = has_tracer_ ? 1 : 0;
   double worst = 0.0;
-#pragma omp parallel for num_threads(threads_) schedule(static) reduction(max : worst)
+#pragma omp for schedule(static)
   for (long i = 0; i < n; ++i) {
-    kick_body<PlateFriction>(b, i, h, plate_dv, decay, gain);
+    kick_body<PlateFriction>(b, i, h, plate_dv, factors[kind[i]]);
     double x = b.x[i] + dt * b.vx[i];
     if (x >= lx) { x -= lx; ++b.image_x[i]; }
     else if (x < 0.0) { x += lx; --b.image_x[i]; }
@@ -371,6 +394,12 @@ bool Simulation::kick_drift() {
     const double dy = (y - y0[i]) + ly * (b.image_y[i] - iy0[i]);
     if (i >= first_grain) worst = std::max(worst, dx * dx + dy * dy);
   }
+  // Each thread's largest move, then the largest of all (exact in any order): every thread
+  // returns the same answer. The barrier at the end of the loop above orders the reads
+  // after the writes of the previous step, the one below orders them before this step's.
+  largest_move_[thread_index()] = worst;
+#pragma omp barrier
+  for (double w : largest_move_) worst = std::max(worst, w);
   // Two grains closing by half the skin each could touch; so could the tracer closing by
   // its skin less a grain's half skin.
   const double half_skin = 0.5 * model_.skin;
@@ -382,12 +411,21 @@ bool Simulation::kick_drift() {
   return dx * dx + dy * dy > tracer_reach * tracer_reach;
 }
 
+// One parallel region per step: its phases are worksharing loops separated by barriers,
+// which cost less than starting a team for each (about 1.4 against 3 us on 2 cores here).
 void Simulation::step() {
   const bool plate = model_.has_plate_friction();
-  const bool moved = plate ? kick_drift<true>() : kick_drift<false>();
-  if (moved) rebuild_contacts();
-  evaluate_forces();
-  if (plate) half_kick<true>(); else half_kick<false>();
+  largest_move_.assign(static_cast<std::size_t>(threads_), 0.0);
+#pragma omp parallel num_threads(threads_)
+  {
+    const bool moved = plate ? kick_drift<true>() : kick_drift<false>();
+    if (moved) {
+#pragma omp single
+      rebuild_contacts();
+    }
+    evaluate_forces();
+    if (plate) half_kick<true>(); else half_kick<false>();
+  }
   ++step_;
 }
 
@@ -571,7 +609,7 @@ std::size_t Simulation::memory_bytes() const {
          capacity_bytes(c.first, c.second, c.tangential_spring, c.touching, c.offsets, c.incident, c.reference_x(),
                         c.reference_y(), c.reference_image_x(), c.reference_image_y()) +
          capacity_bytes(pair_fx_, pair_fy_, pair_ft_, wall_spring_bottom_, wall_spring_top_, wall_fx_, plate_fx_,
-                        wall_touching_, spin_decay_, spin_gain_);
+                        wall_touching_, kick_class_, kick_factors_);
 }
 
 // ---- Digest: a 64-bit hash over the bit patterns of the state, in particle-id order.

@@ -37,6 +37,12 @@ struct EngineState {
   double tracer_contact_x = 0.0, tracer_contact_y = 0.0;
 };
 
+// The half-kick's constants of a body: v += h f inv_mass; rolling resistance over h
+// exactly, omega <- omega spin_decay + torque spin_gain; mass for the plate's force.
+struct KickFactors {
+  double inv_mass, mass, spin_decay, spin_gain;
+};
+
 // Wall ids in contact changes (bodies use their own ids).
 constexpr std::uint32_t kBottomWall = 0xFFFFFFFEu;
 constexpr std::uint32_t kTopWall = 0xFFFFFFFFu;
@@ -136,9 +142,11 @@ class Simulation {
   std::vector<double> wall_spring_bottom_, wall_spring_top_;
   std::vector<double> wall_fx_, plate_fx_;
   std::vector<std::uint8_t> wall_touching_;  // bits: bottom, top touching; bottom, top changed
-  // Rolling resistance over a half-kick h: omega <- omega * decay + torque * gain.
-  std::vector<double> spin_decay_, spin_gain_;
+  // One entry per distinct set of values, and each body's index into them.
+  std::vector<KickFactors> kick_factors_;
+  std::vector<std::uint32_t> kick_class_;
   std::vector<ExternalForce> external_;
+  std::vector<double> largest_move_;  // per thread, for the Verlet-skin check of a step
   double tracer_contact_x_ = 0.0, tracer_contact_y_ = 0.0;
 };
 
