@@ -22,6 +22,17 @@ namespace dragsim {
 namespace {
 // The calling thread's index in its team (0 outside a parallel region).
 std::size_t thread_index() { return static_cast<std::size_t>(omp_get_thread_num()); }
+
+// The calling thread's share of the bodies [0, n): contiguous, and the same in every phase
+// of a step, so that each thread's bodies, their pairs and their buffers stay in its own
+// core's cache. Moving cache lines between the cores costs more here than the work does.
+struct Share {
+  long begin, end;
+};
+Share body_share(long n) {
+  const long t = omp_get_thread_num(), threads = omp_get_num_threads();
+  return {n * t / threads, n * (t + 1) / threads};
+}
 }  // namespace
 
 Simulation::Simulation(const Model& model, Bodies bodies, bool has_tracer, int threads)
@@ -185,18 +196,17 @@ void Simulation::evaluate_pair_forces() {
                   model_.normal_stiffness, model_.normal_damping, model_.tangential_stiffness,
                   model_.tangential_damping, model_.grain_friction, model_.dt, model_.box_x, model_.box_y,
                   model_.y_boundary == YBoundary::periodic, model_.clip_normal_force};
-  const bool vector = kernel_ == PairKernel::avx2;
-  // Blocks of whole vectors: every pair is computed alone, so any split gives the same bits.
-  constexpr long kBlock = 256;
-  const long blocks = (pairs + kBlock - 1) / kBlock;
-#pragma omp for schedule(static)
-  for (long q = 0; q < blocks; ++q) {
-    const long begin = q * kBlock, end = std::min(pairs, begin + kBlock);
-    if (vector)
-      pair_forces_avx2<Friction>(a, begin, end);
-    else
-      pair_forces_scalar<Friction>(a, begin, end);
-  }
+  // The pairs whose first body is in this thread's share. Every pair is computed alone,
+  // so any split gives the same bits; the barrier lets the gather read all of them.
+  const Share bodies = body_share(static_cast<long>(b.size()));
+  const std::uint32_t* first = contacts_.first.data();
+  const long begin = std::lower_bound(first, first + pairs, static_cast<std::uint32_t>(bodies.begin)) - first;
+  const long end = std::lower_bound(first, first + pairs, static_cast<std::uint32_t>(bodies.end)) - first;
+  if (kernel_ == PairKernel::avx2)
+    pair_forces_avx2<Friction>(a, begin, end);
+  else
+    pair_forces_scalar<Friction>(a, begin, end);
+#pragma omp barrier
 }
 
 namespace {
@@ -239,16 +249,16 @@ void Simulation::evaluate_forces() {
   else if (friction) gather_forces<true, false>();
   else if (walls) gather_forces<false, true>();
   else gather_forces<false, false>();
-#pragma omp single
-  {
-    if (has_tracer_) {
-      tracer_contact_x_ = bodies_.fx[0];
-      tracer_contact_y_ = bodies_.fy[0];
-    }
-    for (const ExternalForce& e : external_) {
-      bodies_.fx[e.body] += e.fx;
-      bodies_.fy[e.body] += e.fy;
-    }
+  // The thread that gathered a body adds its constant forces, in the order they were added.
+  const Share share = body_share(static_cast<long>(bodies_.size()));
+  if (has_tracer_ && share.begin == 0 && share.end > 0) {
+    tracer_contact_x_ = bodies_.fx[0];
+    tracer_contact_y_ = bodies_.fy[0];
+  }
+  for (const ExternalForce& e : external_) {
+    if (e.body < share.begin || e.body >= share.end) continue;
+    bodies_.fx[e.body] += e.fx;
+    bodies_.fy[e.body] += e.fy;
   }
 }
 
@@ -261,8 +271,8 @@ void Simulation::gather_forces() {
   const std::uint32_t* incident = contacts_.incident.data();
   const double ly = model_.box_y;
 
-#pragma omp for schedule(static)
-  for (long i = 0; i < n; ++i) {
+  const Share share = body_share(n);
+  for (long i = share.begin; i < share.end; ++i) {
     double fx = 0.0, fy = 0.0, ft_sum = 0.0;
     for (std::uint32_t e = offsets[i]; e < offsets[i + 1]; ++e) {
       const std::uint32_t k = incident[e] >> 1;
@@ -352,8 +362,8 @@ void Simulation::half_kick() {
   const double plate_dv = model_.plate_friction * model_.gravity * h;  // mu g h
   const KickFactors* factors = kick_factors_.data();
   const std::uint32_t* kind = kick_class_.data();
-#pragma omp for schedule(static) nowait
-  for (long i = 0; i < n; ++i) {
+  const Share share = body_share(n);
+  for (long i = share.begin; i < share.end; ++i) {
     const double plate_x = kick_body<PlateFriction>(b, i, h, plate_dv, factors[kind[i]]);
     if (PlateFriction) plate_fx_[i] = plate_x;
   }
@@ -377,8 +387,8 @@ bool Simulation::kick_drift() {
   const std::int32_t* iy0 = contacts_.reference_image_y().data();
   const long first_grain = has_tracer_ ? 1 : 0;
   double worst = 0.0;
-#pragma omp for schedule(static)
-  for (long i = 0; i < n; ++i) {
+  const Share share = body_share(n);
+  for (long i = share.begin; i < share.end; ++i) {
     kick_body<PlateFriction>(b, i, h, plate_dv, factors[kind[i]]);
     double x = b.x[i] + dt * b.vx[i];
     if (x >= lx) { x -= lx; ++b.image_x[i]; }
@@ -395,8 +405,7 @@ bool Simulation::kick_drift() {
     if (i >= first_grain) worst = std::max(worst, dx * dx + dy * dy);
   }
   // Each thread's largest move, then the largest of all (exact in any order): every thread
-  // returns the same answer. The barrier at the end of the loop above orders the reads
-  // after the writes of the previous step, the one below orders them before this step's.
+  // returns the same answer. Last step's reads of these slots were followed by barriers.
   largest_move_[thread_index()] = worst;
 #pragma omp barrier
   for (double w : largest_move_) worst = std::max(worst, w);
