@@ -26,13 +26,18 @@ std::size_t thread_index() { return static_cast<std::size_t>(omp_get_thread_num(
 // The calling thread's share of the bodies [0, n): contiguous, and the same in every phase
 // of a step, so that each thread's bodies, their pairs and their buffers stay in its own
 // core's cache. Moving cache lines between the cores costs more here than the work does.
+// Shares are whole blocks of kSumBlock bodies, so the per-block sums below never span two
+// threads and come out the same for any thread count.
+constexpr long kSumBlock = 64;
 struct Share {
   long begin, end;
 };
 Share body_share(long n) {
   const long t = omp_get_thread_num(), threads = omp_get_num_threads();
-  return {n * t / threads, n * (t + 1) / threads};
+  const long blocks = (n + kSumBlock - 1) / kSumBlock;
+  return {std::min(n, kSumBlock * (blocks * t / threads)), std::min(n, kSumBlock * (blocks * (t + 1) / threads))};
 }
+long sum_blocks(long n) { return (n + kSumBlock - 1) / kSumBlock; }
 }  // namespace
 
 Simulation::Simulation(const Model& model, Bodies bodies, bool has_tracer, int threads)
@@ -62,8 +67,11 @@ Simulation::Simulation(const Model& model, Bodies bodies, bool has_tracer, int t
   wall_spring_bottom_.assign(n, 0.0);
   wall_spring_top_.assign(n, 0.0);
   // Per-body buffers of features the scene may not have: nothing is held for them then.
-  if (model_.has_walls()) wall_fx_.assign(n, 0.0);
-  if (model_.has_plate_friction()) plate_fx_.assign(n, 0.0);
+  // Sums for the force balance and the grains' momentum, per block of bodies.
+  if (model_.has_walls()) block_wall_fx_.assign(sum_blocks(static_cast<long>(n)), 0.0);
+  if (model_.has_plate_friction()) block_plate_fx_.assign(sum_blocks(static_cast<long>(n)), 0.0);
+  block_px_.assign(sum_blocks(static_cast<long>(n)), 0.0);
+  block_py_.assign(sum_blocks(static_cast<long>(n)), 0.0);
   if (model_.has_walls()) wall_touching_.assign(n, 0);
   if (has_tracer_ && model_.tracer_drive == TracerDrive::velocity)
     bodies_.inv_mass[0] = 0.0;  // prescribed velocity: contact forces do not move it
@@ -108,6 +116,24 @@ Simulation::Simulation(const Model& model, Bodies bodies, bool has_tracer, int t
   }
   if (has_tracer_ && model_.tracer_drive == TracerDrive::force && model_.tracer_force != 0.0)
     external_.push_back({0, -model_.tracer_force, 0.0});
+  for (std::size_t b = has_tracer_ ? 1 : 0; b < n; ++b) grain_mass_ += bodies_.mass[b];
+  sum_grain_momentum();
+}
+
+// The grains' momentum per block, in the order the half-kick sums it (also at construction,
+// so that a fresh or restored engine reports its start state).
+void Simulation::sum_grain_momentum() {
+  const Bodies& b = bodies_;
+  const long n = static_cast<long>(b.size());
+  for (long block = 0; block < sum_blocks(n); ++block) {
+    double px = 0.0, py = 0.0;
+    for (long i = std::max(block * kSumBlock, has_tracer_ ? 1L : 0L); i < std::min(n, (block + 1) * kSumBlock); ++i) {
+      px += b.mass[i] * b.vx[i];
+      py += b.mass[i] * b.vy[i];
+    }
+    block_px_[block] = px;
+    block_py_[block] = py;
+  }
 }
 
 Simulation Simulation::restore(const Model& model, EngineState state, bool has_tracer, int threads) {
@@ -272,6 +298,7 @@ void Simulation::gather_forces() {
   const double ly = model_.box_y;
 
   const Share share = body_share(n);
+  double block_wall = 0.0;
   for (long i = share.begin; i < share.end; ++i) {
     double fx = 0.0, fy = 0.0, ft_sum = 0.0;
     for (std::uint32_t e = offsets[i]; e < offsets[i + 1]; ++e) {
@@ -312,7 +339,11 @@ void Simulation::gather_forces() {
       } else {
         wall_spring_top_[i] = 0.0;
       }
-      wall_fx_[i] = wall_fx;
+      block_wall += wall_fx;
+      if ((i + 1) % kSumBlock == 0 || i + 1 == share.end) {
+        block_wall_fx_[i / kSumBlock] = block_wall;
+        block_wall = 0.0;
+      }
       wall_touching_[i] = static_cast<std::uint8_t>(now | (((was ^ now) & 3u) << 2));
     }
     b.fx[i] = fx;
@@ -363,9 +394,23 @@ void Simulation::half_kick() {
   const KickFactors* factors = kick_factors_.data();
   const std::uint32_t* kind = kick_class_.data();
   const Share share = body_share(n);
+  const long first_grain = has_tracer_ ? 1 : 0;
+  double plate = 0.0, px = 0.0, py = 0.0;
   for (long i = share.begin; i < share.end; ++i) {
-    const double plate_x = kick_body<PlateFriction>(b, i, h, plate_dv, factors[kind[i]]);
-    if (PlateFriction) plate_fx_[i] = plate_x;
+    const KickFactors& f = factors[kind[i]];
+    const double plate_x = kick_body<PlateFriction>(b, i, h, plate_dv, f);
+    if (PlateFriction) plate += plate_x;
+    if (i >= first_grain) {  // the same products as sum_grain_momentum (f.mass is mass[i])
+      px += f.mass * b.vx[i];
+      py += f.mass * b.vy[i];
+    }
+    if ((i + 1) % kSumBlock == 0 || i + 1 == share.end) {
+      const long block = i / kSumBlock;
+      if (PlateFriction) block_plate_fx_[block] = plate;
+      block_px_[block] = px;
+      block_py_[block] = py;
+      plate = px = py = 0.0;
+    }
   }
 }
 
@@ -518,22 +563,17 @@ ForceBalance Simulation::force_balance() const {
   ForceBalance f;
   f.tracer_contact_x = tracer_contact_x_;
   f.tracer_contact_y = tracer_contact_y_;
-  if (model_.has_walls())
-    for (double w : wall_fx_) f.wall_x += w;
-  if (model_.has_plate_friction())
-    for (double p : plate_fx_) f.plate_x += p;
+  for (double w : block_wall_fx_) f.wall_x += w;
+  for (double p : block_plate_fx_) f.plate_x += p;
   return f;
 }
 
 void Simulation::grain_mean_velocity(double& vx, double& vy) const {
-  double px = 0.0, py = 0.0, m = 0.0;
-  for (std::size_t i = has_tracer_ ? 1 : 0; i < bodies_.size(); ++i) {
-    px += bodies_.mass[i] * bodies_.vx[i];
-    py += bodies_.mass[i] * bodies_.vy[i];
-    m += bodies_.mass[i];
-  }
-  vx = m > 0.0 ? px / m : 0.0;
-  vy = m > 0.0 ? py / m : 0.0;
+  double px = 0.0, py = 0.0;
+  for (double p : block_px_) px += p;
+  for (double p : block_py_) py += p;
+  vx = grain_mass_ > 0.0 ? px / grain_mass_ : 0.0;
+  vy = grain_mass_ > 0.0 ? py / grain_mass_ : 0.0;
 }
 
 double Simulation::kinetic_energy() const {
@@ -617,7 +657,8 @@ std::size_t Simulation::memory_bytes() const {
                         b.inv_mass, b.inertia) +
          capacity_bytes(c.first, c.second, c.tangential_spring, c.touching, c.offsets, c.incident, c.reference_x(),
                         c.reference_y(), c.reference_image_x(), c.reference_image_y()) +
-         capacity_bytes(pair_fx_, pair_fy_, pair_ft_, wall_spring_bottom_, wall_spring_top_, wall_fx_, plate_fx_,
+         capacity_bytes(pair_fx_, pair_fy_, pair_ft_, wall_spring_bottom_, wall_spring_top_, block_wall_fx_, block_plate_fx_,
+                        block_px_, block_py_,
                         wall_touching_, kick_class_, kick_factors_);
 }
 

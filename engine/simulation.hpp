@@ -122,6 +122,7 @@ class Simulation {
   template <bool Friction> void evaluate_pair_forces();
   void restore_touching_flags();
   void rebuild_contacts();
+  void sum_grain_momentum();
 
   void evaluate_forces();
   // Per body, its pair forces by ascending partner id, then walls and torque.
@@ -138,9 +139,13 @@ class Simulation {
   ContactList contacts_;
   // Per-pair force buffer (canonical pair order), gathered per body in a fixed order.
   std::vector<double> pair_fx_, pair_fy_, pair_ft_;
-  // Per-body wall springs and the x-forces of the walls and plate (for the balance).
+  // Per-body wall springs.
   std::vector<double> wall_spring_bottom_, wall_spring_top_;
-  std::vector<double> wall_fx_, plate_fx_;
+  // Per block of 64 bodies (whole blocks per thread): x-forces of the walls and the plate,
+  // and the grains' momentum, so that these sums need no pass of their own and come out
+  // the same for any thread count.
+  std::vector<double> block_wall_fx_, block_plate_fx_, block_px_, block_py_;
+  double grain_mass_ = 0.0;
   std::vector<std::uint8_t> wall_touching_;  // bits: bottom, top touching; bottom, top changed
   // One entry per distinct set of values, and each body's index into them.
   std::vector<KickFactors> kick_factors_;
