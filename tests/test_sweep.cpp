@@ -54,3 +54,31 @@ TEST(Sweep, TableIsIndependentOfWorkersAndInterruptions) {
   EXPECT_EQ(sh(bin + " sweep " + (root / "bad.toml").string()), 2);
   fs::remove_all(root);
 }
+
+// A finished sweep asked for more steps extends each point from its last checkpoint; the
+// table (V, errors, digests) is then the table of a sweep run that long from the start.
+TEST(Sweep, MoreStepsExtendFinishedPointsBitwise) {
+  const fs::path root = fs::temp_directory_path() / ("dragsim_sweep_extend_" + std::to_string(getpid()));
+  fs::remove_all(root);
+  fs::create_directories(root);
+  const std::string demo = std::string(DRAGSIM_SOURCE_DIR) + "/scenarios/demo.toml";
+  auto manifest = [&](const std::string& name, const std::string& out, int steps) {
+    std::ofstream(root / name) << "[sweep]\nscenario = \"" << demo << "\"\nout = \"" << out
+                               << "\"\nphi = [0.76]\nforce = [0.5, 1.0]\nseed = [1]\nfriction = [0.2]\nsteps = "
+                               << steps << "\nset = [\"box.lx=40\", \"box.ly=30\", \"tracer.diameter=6\", "
+                                           "\"output.checkpoint_every=500\"]\n";
+    return (root / name).string();
+  };
+  const std::string bin = DRAGSIM_BINARY;
+  ASSERT_EQ(sh(bin + " sweep " + manifest("long.toml", "long", 2000) + " --workers 2"), 0);
+  ASSERT_EQ(sh(bin + " sweep " + manifest("grow.toml", "grow", 1000) + " --workers 2"), 0);
+  const std::string short_table = slurp(root / "grow/results.csv");
+  EXPECT_NE(short_table.find(",1000,"), std::string::npos);
+  ASSERT_EQ(sh(bin + " sweep " + manifest("grow.toml", "grow", 2000) + " --workers 2"), 0);
+  const std::string longer = slurp(root / "grow/results.csv");
+  std::string direct = slurp(root / "long/results.csv");
+  // The tables name their own directories only by the point name, so they compare as bytes.
+  EXPECT_EQ(longer, direct) << "extending to 2000 steps must equal running 2000 steps";
+  EXPECT_EQ(slurp(root / "grow/phi0.76_F0.5_mu0.2_seed1/tracer.csv"), slurp(root / "long/phi0.76_F0.5_mu0.2_seed1/tracer.csv"));
+  fs::remove_all(root);
+}

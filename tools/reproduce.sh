@@ -1,11 +1,11 @@
 #!/bin/bash
-# Runs the paper's reduced set (scenarios/paper/*_reduced.toml: full box, one seed, 300 tau;
-# about 2 hours on 2 cores) and writes every figure into runs/paper_reduced/figures/.
+# Runs the paper's reduced set (scenarios/paper/*_reduced.toml: full box, one seed, 500 to 800
+# tau; about 1.5 hours on 2 cores) and writes every figure into runs/paper_reduced/figures/.
 # Resumable: run it again after an interruption. REPRODUCE_SMOKE=1 runs the same pipeline on
 # a tiny box in a minute (for checking the pipeline, not the physics).
 set -euo pipefail
 root=$(cd "$(dirname "$0")/.." && pwd)
-bin="$root/build/dragsim"
+bin=${DRAGSIM_BIN:-$root/build/dragsim}  # DRAGSIM_BIN: a frozen copy, so a rebuild cannot change a running sweep
 [ -x "$bin" ] || "$root/tools/setup.sh"
 workers=${WORKERS:-2}
 manifests=(drag_mu0_reduced yield_reduced check_rolling_reduced check_walls_reduced)
@@ -37,7 +37,7 @@ done
 fig="$out/figures"
 mkdir -p "$fig"
 steps=$(steps_of drag_mu0_reduced)
-tail=$((steps / 6))  # the last 50 tau of a 300 tau run: the least transient part
+tail=$((steps / 6))  # the last sixth of each run (133 tau of 800): the least transient part
 echo "== surface flow and separation angle (last sixth of each run)"
 for d in "$out"/drag_mu0/phi*; do
   [ -f "$d/summary.json" ] || continue
@@ -51,9 +51,9 @@ done
 echo "== yield-force fits (Figs. 5-6) and force chains (Fig. 5b)"
 "$bin" fit $(for d in "$out"/yield/phi*; do [ -f "$d/summary.json" ] && echo "$d"; done) --out "$fig/yield_fit"
 ysteps=$(steps_of yield_reduced)
-chain_run="$out/yield/phi0.82_F1_mu0_seed1"
+chain_run="$out/yield/phi0.82_F0.8_mu0_seed1"
 "$bin" chains "$chain_run" --step "$ysteps" >/dev/null || echo "NOTE: no force chains for $chain_run"
-cp "$chain_run/chains/step_$ysteps.png" "$fig/chains_phi0.82_F1.png" 2>/dev/null || true
+cp "$chain_run/chains/step_$ysteps.png" "$fig/chains_phi0.82_F0.8.png" 2>/dev/null || true
 echo "== plots"
 /usr/bin/python3 "$root/tools/plot_drag_law.py" "$out" "$fig"
 [ "${REPRODUCE_SMOKE:-0}" = 1 ] || /usr/bin/python3 "$root/tools/make_reproduction.py" "$out" "$fig" "$root/REPRODUCTION.md"

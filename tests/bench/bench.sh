@@ -12,14 +12,27 @@ work=${BENCH_WORK:-/tmp/dragsim_bench}
 mkdir -p "$work"
 bin="$root/build/dragsim"
 [ -x "$bin" ] || "$root/tools/setup.sh"
-lammps_line=$(bash "$root/../shared/peers/lammps/bench.sh" 1 "$work/lammps")
-lammps_ns=$(echo "$lammps_line" | sed -n 's/.*ns_per_particle_step=\([0-9.]*\).*/\1/p')
+# Timings here move by 10-20% from run to run (a shared virtual machine), so every timed
+# scene, LAMMPS's included, is run `repeats` times and its fastest run is reported.
+repeats=${BENCH_REPEATS:-3}
+lammps_line=""; lammps_ns=""
+for _ in $(seq "$repeats"); do
+  line=$(bash "$root/../shared/peers/lammps/bench.sh" 1 "$work/lammps")
+  ns_value=$(echo "$line" | sed -n 's/.*ns_per_particle_step=\([0-9.]*\).*/\1/p')
+  if [ -z "$lammps_ns" ] || awk "BEGIN {exit !($ns_value < $lammps_ns)}"; then lammps_ns=$ns_value; lammps_line=$line; fi
+done
 pack="$work/lammps/pack_0.80.data"
 
 field() { /usr/bin/python3 -c "import json,sys; d=json.load(open('$1/summary.json')); print(eval('d' + sys.argv[1]))" "$2"; }
-run() {  # name scenario extra-args...
+run() {  # name scenario extra-args...: the fastest of `repeats` runs is kept in $work/$name
   local name=$1 scen=$2; shift 2
-  "$bin" run "$root/scenarios/bench/$scen" --out "$work/$name" --force --quiet --steps "$steps" "$@" >/dev/null 2>&1
+  local best=""
+  for _ in $(seq "$repeats"); do
+    "$bin" run "$root/scenarios/bench/$scen" --out "$work/$name.try" --force --quiet --steps "$steps" "$@" >/dev/null 2>&1
+    local t; t=$(field "$work/$name.try" "['ns_per_particle_step']")
+    if [ -z "$best" ] || awk "BEGIN {exit !($t < $best)}"; then best=$t; rm -rf "$work/$name"; mv "$work/$name.try" "$work/$name"; fi
+  done
+  rm -rf "$work/$name.try"
   printf "| %s | %s | %.1f | %.0f | %.0f |\n" "$name" "$(field "$work/$name" "['particles']")" \
     "$(field "$work/$name" "['ns_per_particle_step']")" "$(field "$work/$name" "['steps_per_second']")" \
     "$(field "$work/$name" "['memory']['rss_bytes_per_particle']")"
@@ -31,7 +44,7 @@ out="$here/results/$(date +%Y-%m-%d).md"
   echo "# Benchmark $(date -u +%Y-%m-%dT%H:%MZ)"
   echo
   echo "Machine: $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | sed 's/^ //'), $(nproc) cores; $(uname -r)."
-  echo "Build: $("$bin" inspect /dev/null 2>&1 | head -0)g++ -O2 -ffp-contract=off. Steps: $steps."
+  echo "Build: g++ -O2 -ffp-contract=off. Steps: $steps; each timing is the fastest of $repeats runs."
   echo
   echo "LAMMPS (same session): \`$lammps_line\`"
   echo
@@ -45,6 +58,8 @@ out="$here/results/$(date +%Y-%m-%d).md"
   run walls_frictionless walls_full.toml --threads 1 --set grains.mu_s=0
   run walls_mu_1e-3 walls_full.toml --threads 1 --set grains.mu_s=0 --set plate.mu=1e-3
   run small_box_for_memory walls_full.toml --threads 1 --set box.lx=105
+  echo
+  echo "Pair loop: $(field "$work/periodic_lammps_T1" "['pair_kernel']") (chosen at run time)."
   echo
   t1=$(ns periodic_lammps_T1); t2=$(ns periodic_lammps_T2); q=$(ns periodic_lammps_no_output)
   fr=$(ns periodic_frictionless)

@@ -157,6 +157,8 @@ std::string write_summary(const Simulation& sim, const Scenario& scenario, const
   summary["ns_per_particle_step"] =
       stats.steps ? stats.seconds * 1e9 / (static_cast<double>(stats.steps) * sim.bodies().size()) : 0.0;
   summary["list_rebuilds"] = sim.contacts().rebuild_count();
+  summary["threads"] = sim.threads();
+  summary["pair_kernel"] = pair_kernel_name(sim.pair_kernel());
   {
     // Resident memory now (freed packing buffers returned first) and at its peak.
     malloc_trim(0);

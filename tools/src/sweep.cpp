@@ -151,6 +151,17 @@ struct Plan {
   std::vector<Point> points;
 };
 
+// The step a finished run reached (its summary's), or -1 when it has no summary.
+long finished_steps(const fs::path& dir) {
+  std::ifstream in(dir / "summary.json");
+  if (!in) return -1;
+  try {
+    return nlohmann::json::parse(in).at("steps").get<long>();
+  } catch (const std::exception&) {
+    return -1;  // unreadable: the run is resumed, which rewrites its summary
+  }
+}
+
 // Every job of the sweep, in a fixed order. With `pending_only`, finished work is left out
 // (what a local run or a resume needs); without it, the full list (what array tasks index).
 Plan plan(const Manifest& m, const std::string& self, bool pending_only) {
@@ -180,9 +191,15 @@ Plan plan(const Manifest& m, const std::string& self, bool pending_only) {
                                    "_seed" + std::to_string(seed);
           const fs::path dir = m.out / name;
           p.points.push_back({phi, force, mu, seed, dir, name});
-          if (pending_only && fs::exists(dir / "summary.json")) continue;
+          // A finished point is done, unless the manifest now asks for more steps: then it is
+          // extended from its last checkpoint (bitwise the longer run, at the cost of the
+          // difference). A point that stopped is resumed.
+          const long finished = finished_steps(dir);
+          if (pending_only && finished >= m.steps) continue;
           std::vector<std::string> job;
-          if (pending_only && fs::exists(dir / "run.json") && fs::exists(dir / "checkpoints")) {
+          if (pending_only && finished >= 0) {
+            job = {self, "resume", dir.string(), "--quiet", "--steps", std::to_string(m.steps)};
+          } else if (pending_only && fs::exists(dir / "run.json") && fs::exists(dir / "checkpoints")) {
             job = {self, "resume", dir.string(), "--quiet"};
           } else {
             job = {self, "branch", (packing_dir(phi, seed) / "checkpoints/step_000000000000.h5").string(), "--out",
@@ -252,7 +269,12 @@ int sweep_command(const SweepOptions& o) {
       throw InputError("--task " + o.task + ": expected packing:K (K < " + std::to_string(p.packing_jobs.size()) +
                        ") or point:K (K < " + std::to_string(p.point_jobs.size()) + ")");
     std::vector<std::string> job = jobs[k];
-    if (kind == "point" && fs::exists(fs::path(job[4]) / "summary.json")) return 0;  // already done
+    if (kind == "point") {  // done, or extended to the manifest's steps, as a local sweep does
+      const fs::path dir = p.points[static_cast<std::size_t>(k)].dir;
+      const long finished = finished_steps(dir);
+      if (finished >= m.steps) return 0;
+      if (finished >= 0) job = {self, "resume", dir.string(), "--quiet", "--steps", std::to_string(m.steps)};
+    }
     return run_program(job) == 0 ? 0 : 1;
   }
   if (!o.emit_slurm.empty()) {
