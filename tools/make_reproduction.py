@@ -25,11 +25,18 @@ def num(x):
     except (TypeError, ValueError):
         return None
 
+def run_tau(name):
+    """Steps and tau (dt = 0.002, MODEL.md) of a set's runs, from its table."""
+    steps = sorted({int(r["steps"]) for r in table(name)})
+    return ", ".join(f"{s * 0.002:.0f} tau ({s:,} steps)" for s in steps) or "no runs"
+
 lines = ["# The paper, reproduced (reduced set)", "",
          "Made by `tools/reproduce.sh` (then `tools/make_reproduction.py`): the full 210 x 105 box with",
-         "walls, MODEL.md's defaults (eta_n = 0.75, zeta = 447, dt = 0.002), **one seed** and **300 tau**",
-         "per run (150,000 steps). Error bars are block errors of one run, or bootstraps over time",
-         "blocks; the paper averaged 10 seeds. Figures are in `docs/reproduction/`.", ""]
+         "walls, MODEL.md's defaults (eta_n = 0.75, zeta = 447, dt = 0.002), **one seed**; runs of",
+         f"{run_tau('drag_mu0')} at mu = 0 and {run_tau('yield')} near jamming. Error bars are",
+         "block errors of one run, or bootstraps over time blocks; the paper averaged 10 seeds.",
+         "Figures are in `docs/reproduction/`. The tables are written by the script; the discussion",
+         "after them is `docs/reproduction/discussion.md`, written by hand from these numbers.", ""]
 
 # Separation angle
 lines += ["## Separation angle (Fig. 3)", "", "| grains | runs | theta0 (deg), mean +- spread | paper |", "|---|---|---|---|"]
@@ -66,7 +73,7 @@ for r in rows:
         f = s["momentum_balance"]["flag"].split(":")[0]
         flags[f] = flags.get(f, 0) + 1
 lines += [f"Momentum balance of these runs: " + ", ".join(f"{v} {k}" for k, v in flags.items()) +
-          ". Runs flagged not steady are still accelerating at 300 tau (MODEL.md: V still rises after 200 tau).", ""]
+          ". Runs flagged not steady were still accelerating at their end (MODEL.md: V still rises after 200 tau).", ""]
 
 # Yield force near jamming
 fitp = os.path.join(fig, "yield_fit.json")
@@ -112,5 +119,8 @@ for p in sorted(glob.glob(os.path.join(fig, "*.png"))):
     if "surface_" in os.path.basename(p) and "phi0.76_F0.35" not in p:
         continue
     lines.append(f"- `{os.path.basename(p)}`")
+discussion = os.path.join(os.path.dirname(os.path.abspath(out)), "docs", "reproduction", "discussion.md")
+if os.path.exists(discussion):
+    lines += ["", open(discussion).read().rstrip()]
 open(out, "w").write("\n".join(lines) + "\n")
 print("written", out)

@@ -76,5 +76,7 @@ print(f"- frictionless against frictional: {fr / t1:.2f} of the cost")
 print(f"- marginal memory: {marginal:.0f} B per particle, (RSS(N2) - RSS(N1)) / (N2 - N1) between the 210 x 105 and 105 x 105 walls scenes")
 print(f"  (RSS moves with the allocator; the engine's own arrays hold {engine:.0f} B per particle, by capacity)")
 PY
+  echo
+  echo "Where the time goes, and what was tried: tests/bench/profile.md."
 } | tee "$out"
 echo "written: $out"

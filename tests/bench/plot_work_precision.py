@@ -14,11 +14,12 @@ length = [r for r in rows if r[0] == "length"]
 window = [(float(r[2]), float(r[3]), float(r[4])) for r in rows if r[0] == "window"]
 box = [(float(r[2]), float(r[3]), int(r[4]), float(r[5]), float(r[6]), float(r[7])) for r in rows if r[0] in ("box", "length")]
 
-# Cost per tau of the full 15k-body scene at the measured ~48 ns per particle-step (one thread).
-full_cost = lambda dt: 48e-9 * 15100 / dt
+# Cost per tau of the full 15k-body scene at the measured ~20 ns per particle-step (one thread,
+# tests/bench/results: the AVX2 pair loop).
+full_cost = lambda dt: 20e-9 * 15100 / dt
 
 md = ["# Work against precision", "",
-      "Costs: `s/tau here` is this process's wall time per tau; `s/tau full scene` scales 48 ns per",
+      "Costs: `s/tau here` is this process's wall time per tau; `s/tau full scene` scales 20 ns per",
       "particle-step (one thread) to the 15,100-body 210 x 105 scene.", "",
       "## Binary collision (small-small, eta_n = 0.75)", "",
       "| dt | restitution rel. error | contact-time rel. error | s/tau full scene |", "|---|---|---|---|"]
