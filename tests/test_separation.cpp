@@ -29,6 +29,23 @@ TEST(Separation, RecoversAKnownAngleFromNoisySyntheticProfiles) {
   }
 }
 
+// Behind a fast tracer the rear is an empty cavity: no bin below its edge has grains. The
+// flow is attached from the first bin with grains on, so theta0 is the cavity's edge, not
+// an arbitrary angle inside it where no data can tell.
+TEST(Separation, AnEmptyCavityPutsTheAngleAtItsEdge) {
+  std::vector<double> theta, u, w;
+  for (int k = 0; k < 36; ++k) {
+    const double th = (k + 0.5) * M_PI / 36.0;
+    theta.push_back(th);
+    const bool cavity = k < 15;  // 0 to 75 degrees
+    u.push_back(cavity ? NAN : -0.15 * std::sin(th));
+    w.push_back(cavity ? 0.0 : 100.0);
+  }
+  const auto fit = fit_separation_angle(theta, u, w);
+  EXPECT_NEAR(fit.theta0 * 180.0 / M_PI, 75.0, 0.05);
+  EXPECT_NEAR(fit.amplitude, 0.15, 1e-9);
+}
+
 TEST(Separation, PurePotentialFlowSeparatesAtTheRearAxis) {
   // Flow attached everywhere: the fitted wake shrinks to the first bin.
   std::vector<double> theta, u, w;

@@ -8,7 +8,18 @@ SeparationFit fit_separation_angle(const std::vector<double>& theta, const std::
                                    const std::vector<double>& w) {
   SeparationFit best;
   best.residual = INFINITY;
-  for (int k = 1; k < 1800; ++k) {  // theta0 from 0.1 to 179.9 degrees
+  // The flow has left the surface wherever there are no grains: theta0 is not inside the
+  // empty cavity. The scan starts at the lower edge of the first bin with grains; without
+  // this, a cavity with no data leaves every theta0 below its edge equally good.
+  double theta_min = 0.0;
+  for (std::size_t i = 0; i < theta.size(); ++i)
+    if (w[i] > 0.0 && std::isfinite(u[i])) {
+      const double half_bin = theta.size() > 1 ? 0.5 * (theta[1] - theta[0]) : 0.0;
+      theta_min = std::max(0.0, theta[i] - half_bin);
+      break;
+    }
+  const int k_first = std::max(1, static_cast<int>(std::ceil(theta_min * 1800.0 / M_PI - 1e-9)));
+  for (int k = k_first; k < 1800; ++k) {  // theta0 from the cavity edge (or 0.1) to 179.9 degrees
     const double t0 = k * M_PI / 1800.0;
     // Model u = -A g(theta): g = sin(theta) attached, sin(t0) theta / t0 in the wake.
     double wgg = 0.0, wgu = 0.0;

@@ -4,7 +4,9 @@
 // wake for theta < theta0 in which u_theta falls linearly to 0 at the rear axis,
 // u_theta = -A sin(theta0) theta / theta0 (continuous at theta0). theta0 and A are fitted
 // together by weighted least squares (weights: the grain count of each bin, i.e. density):
-// for each theta0 on a 0.1 degree grid, A has a closed form; the best theta0 wins.
+// for each theta0 on a 0.1 degree grid, A has a closed form; the best theta0 wins. theta0 is
+// never put inside the empty cavity behind the tracer (bins without grains): the scan starts
+// at the lower edge of the first bin that has grains.
 #pragma once
 #include <vector>
 
