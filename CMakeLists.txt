@@ -35,15 +35,19 @@ find_package(CapnProto REQUIRED)
 file(GLOB ENGINE_SOURCES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/engine/*.cpp)
 # The AVX2 pair loop is chosen at run time (engine/pair_forces.hpp); only its file gets
 # AVX2, never FMA. Elsewhere it is left out and the scalar loop stands in.
-if(CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64")
+# One switch for both: CMake builds the AVX2 file exactly when the code expects it.
+if(CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64" AND CMAKE_SIZEOF_VOID_P EQUAL 8)
+  set(DRAGSIM_AVX2_KERNEL 1)
   set_source_files_properties(${CMAKE_SOURCE_DIR}/engine/pair_forces_avx2.cpp PROPERTIES
                               COMPILE_OPTIONS "-mavx2;-mno-fma;-Wno-psabi")
 else()
+  set(DRAGSIM_AVX2_KERNEL 0)
   list(FILTER ENGINE_SOURCES EXCLUDE REGEX "_avx2\\.cpp$")
 endif()
 add_library(dragsim_engine STATIC ${ENGINE_SOURCES})
 target_include_directories(dragsim_engine PUBLIC ${CMAKE_SOURCE_DIR})
 target_link_libraries(dragsim_engine PUBLIC OpenMP::OpenMP_CXX)
+target_compile_definitions(dragsim_engine PRIVATE DRAGSIM_AVX2_KERNEL=${DRAGSIM_AVX2_KERNEL})
 add_subdirectory(checkpoint)
 add_subdirectory(replay)
 

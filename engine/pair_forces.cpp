@@ -1,7 +1,6 @@
 #include "engine/pair_forces.hpp"
 
 #include <cmath>
-#include <cstring>
 
 #include "engine/contact_list.hpp"
 
@@ -68,8 +67,8 @@ void pair_forces_scalar(const PairForceArgs& a, long begin, long end) {
 template void pair_forces_scalar<true>(const PairForceArgs&, long, long);
 template void pair_forces_scalar<false>(const PairForceArgs&, long, long);
 
-#if !defined(__x86_64__)
-// Not x86: the scalar loop only.
+#if !DRAGSIM_AVX2_KERNEL
+// Built without the AVX2 file (not x86-64): the scalar loop only.
 template <bool Friction>
 void pair_forces_avx2(const PairForceArgs& a, long begin, long end) {
   pair_forces_scalar<Friction>(a, begin, end);
@@ -79,7 +78,7 @@ template void pair_forces_avx2<false>(const PairForceArgs&, long, long);
 #endif
 
 bool cpu_has_avx2() {
-#if defined(__x86_64__)
+#if DRAGSIM_AVX2_KERNEL
   return __builtin_cpu_supports("avx2");
 #else
   return false;

@@ -22,6 +22,9 @@ struct PairForceArgs {
 };
 
 // Pairs [begin, end). Friction = false never reads or writes spring and ft.
+// Invariant both rely on: a pair that is apart holds +0 in spring, fx, fy and ft (set when it
+// parts, and at every list rebuild). The scalar loop leaves such pairs alone; the AVX2 loop
+// rewrites them with +0 when they share a vector with a touching pair.
 template <bool Friction> void pair_forces_scalar(const PairForceArgs& a, long begin, long end);
 template <bool Friction> void pair_forces_avx2(const PairForceArgs& a, long begin, long end);
 

@@ -13,6 +13,7 @@
 #include <map>
 #include <cmath>
 #include <cstring>
+#include <exception>
 #include <stdexcept>
 
 #include <omp.h>
@@ -32,12 +33,12 @@ constexpr long kSumBlock = 64;
 struct Share {
   long begin, end;
 };
+long sum_blocks(long n) { return (n + kSumBlock - 1) / kSumBlock; }
 Share body_share(long n) {
   const long t = omp_get_thread_num(), threads = omp_get_num_threads();
-  const long blocks = (n + kSumBlock - 1) / kSumBlock;
+  const long blocks = sum_blocks(n);
   return {std::min(n, kSumBlock * (blocks * t / threads)), std::min(n, kSumBlock * (blocks * (t + 1) / threads))};
 }
-long sum_blocks(long n) { return (n + kSumBlock - 1) / kSumBlock; }
 }  // namespace
 
 Simulation::Simulation(const Model& model, Bodies bodies, bool has_tracer, int threads)
@@ -66,8 +67,8 @@ Simulation::Simulation(const Model& model, Bodies bodies, bool has_tracer, int t
   if (!(model_.dt > 0.0)) throw std::invalid_argument("dt must be positive");
   wall_spring_bottom_.assign(n, 0.0);
   wall_spring_top_.assign(n, 0.0);
-  // Per-body buffers of features the scene may not have: nothing is held for them then.
-  // Sums for the force balance and the grains' momentum, per block of bodies.
+  // Sums for the force balance and the grains' momentum, per block of bodies; none for
+  // features the scene does not have.
   if (model_.has_walls()) block_wall_fx_.assign(sum_blocks(static_cast<long>(n)), 0.0);
   if (model_.has_plate_friction()) block_plate_fx_.assign(sum_blocks(static_cast<long>(n)), 0.0);
   block_px_.assign(sum_blocks(static_cast<long>(n)), 0.0);
@@ -449,37 +450,54 @@ bool Simulation::kick_drift() {
     const double dy = (y - y0[i]) + ly * (b.image_y[i] - iy0[i]);
     if (i >= first_grain) worst = std::max(worst, dx * dx + dy * dy);
   }
-  // Each thread's largest move, then the largest of all (exact in any order): every thread
-  // returns the same answer. Last step's reads of these slots were followed by barriers.
-  largest_move_[thread_index()] = worst;
-#pragma omp barrier
-  for (double w : largest_move_) worst = std::max(worst, w);
   // Two grains closing by half the skin each could touch; so could the tracer closing by
-  // its skin less a grain's half skin.
+  // its skin less a grain's half skin. Each thread votes for its own bodies (the tracer's
+  // owner for the tracer) before the barrier: a rebuild after it renews the reference
+  // positions, so no thread may read them once another could be rebuilding. Every thread
+  // then counts the same votes and returns the same answer.
   const double half_skin = 0.5 * model_.skin;
-  if (worst > half_skin * half_skin) return true;
-  if (!has_tracer_) return false;
-  const double dx = (b.x[0] - x0[0]) + lx * (b.image_x[0] - ix0[0]);
-  const double dy = (b.y[0] - y0[0]) + ly * (b.image_y[0] - iy0[0]);
-  const double tracer_reach = model_.tracer_skin() - half_skin;
-  return dx * dx + dy * dy > tracer_reach * tracer_reach;
+  bool moved = worst > half_skin * half_skin;
+  if (has_tracer_ && share.begin == 0 && share.end > 0) {
+    const double dx = (b.x[0] - x0[0]) + lx * (b.image_x[0] - ix0[0]);
+    const double dy = (b.y[0] - y0[0]) + ly * (b.image_y[0] - iy0[0]);
+    const double tracer_reach = model_.tracer_skin() - half_skin;
+    moved = moved || dx * dx + dy * dy > tracer_reach * tracer_reach;
+  }
+  rebuild_votes_[thread_index()] = moved ? 1 : 0;
+#pragma omp barrier
+  for (std::uint8_t vote : rebuild_votes_) moved = moved || vote != 0;
+  return moved;
 }
 
-// One parallel region per step: its phases are worksharing loops separated by barriers,
-// which cost less than starting a team for each (about 1.4 against 3 us on 2 cores here).
+// One parallel region per step: each thread runs every phase on its own share of the
+// bodies, with barriers between the phases, which cost less than starting a team for each
+// (about 1.4 against 3 us on 2 cores here).
 void Simulation::step() {
+  // The phases' barriers and shares bind to the innermost team: inside a caller's parallel
+  // region they would bind to the caller's.
+  if (omp_in_parallel()) throw std::logic_error("Simulation::step called inside a parallel region");
   const bool plate = model_.has_plate_friction();
-  largest_move_.assign(static_cast<std::size_t>(threads_), 0.0);
+  rebuild_votes_.assign(static_cast<std::size_t>(threads_), 0);
+  std::exception_ptr failure;  // a throw may not leave a parallel region: carried out instead
 #pragma omp parallel num_threads(threads_)
   {
     const bool moved = plate ? kick_drift<true>() : kick_drift<false>();
     if (moved) {
 #pragma omp single
-      rebuild_contacts();
+      {
+        try {
+          rebuild_contacts();
+        } catch (...) {
+          failure = std::current_exception();
+        }
+      }
     }
-    evaluate_forces();
-    if (plate) half_kick<true>(); else half_kick<false>();
+    if (!failure) {  // the same on every thread: read after the single's barrier
+      evaluate_forces();
+      if (plate) half_kick<true>(); else half_kick<false>();
+    }
   }
+  if (failure) std::rethrow_exception(failure);
   ++step_;
 }
 
@@ -557,7 +575,8 @@ void Simulation::force_chain(std::vector<ChainContact>& out) const {
   }
 }
 
-// ---- Observables: reductions in body-id order, serial, so they never depend on threads.
+// ---- Observables: reductions in a fixed order (bodies, or the blocks of 64 the step sums),
+// so they never depend on threads.
 
 ForceBalance Simulation::force_balance() const {
   ForceBalance f;

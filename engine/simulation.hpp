@@ -151,7 +151,7 @@ class Simulation {
   std::vector<KickFactors> kick_factors_;
   std::vector<std::uint32_t> kick_class_;
   std::vector<ExternalForce> external_;
-  std::vector<double> largest_move_;  // per thread, for the Verlet-skin check of a step
+  std::vector<std::uint8_t> rebuild_votes_;  // per thread: a body of its share needs a rebuild
   double tracer_contact_x_ = 0.0, tracer_contact_y_ = 0.0;
 };
 

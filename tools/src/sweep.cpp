@@ -193,7 +193,9 @@ Plan plan(const Manifest& m, const std::string& self, bool pending_only) {
           p.points.push_back({phi, force, mu, seed, dir, name});
           // A finished point is done, unless the manifest now asks for more steps: then it is
           // extended from its last checkpoint (bitwise the longer run, at the cost of the
-          // difference). A point that stopped is resumed.
+          // difference; resume's --steps is an absolute step, and points branch from step 0
+          // of their packing, so it equals the manifest's steps). A point that already ran
+          // longer than asked is kept as it is. A point that stopped is resumed.
           const long finished = finished_steps(dir);
           if (pending_only && finished >= m.steps) continue;
           std::vector<std::string> job;
@@ -269,11 +271,14 @@ int sweep_command(const SweepOptions& o) {
       throw InputError("--task " + o.task + ": expected packing:K (K < " + std::to_string(p.packing_jobs.size()) +
                        ") or point:K (K < " + std::to_string(p.point_jobs.size()) + ")");
     std::vector<std::string> job = jobs[k];
-    if (kind == "point") {  // done, or extended to the manifest's steps, as a local sweep does
+    if (kind == "point") {  // done, extended, resumed or started, as a local sweep does
       const fs::path dir = p.points[static_cast<std::size_t>(k)].dir;
       const long finished = finished_steps(dir);
       if (finished >= m.steps) return 0;
-      if (finished >= 0) job = {self, "resume", dir.string(), "--quiet", "--steps", std::to_string(m.steps)};
+      if (finished >= 0)
+        job = {self, "resume", dir.string(), "--quiet", "--steps", std::to_string(m.steps)};
+      else if (fs::exists(dir / "run.json") && fs::exists(dir / "checkpoints"))
+        job = {self, "resume", dir.string(), "--quiet"};  // a task stopped part-way (preempted)
     }
     return run_program(job) == 0 ? 0 : 1;
   }
