@@ -34,6 +34,14 @@ struct Share {
   long begin, end;
 };
 long sum_blocks(long n) { return (n + kSumBlock - 1) / kSumBlock; }
+
+// Contact-change flags (contact_list.hpp, wall_touching_), tested eight at a time.
+constexpr std::uint64_t kPairChanged = 0x0202020202020202ULL, kWallChanged = 0x0c0c0c0c0c0c0c0cULL;
+bool any_flag_set(const std::uint8_t* p, std::uint64_t mask) {
+  std::uint64_t word;
+  std::memcpy(&word, p, sizeof word);
+  return (word & mask) != 0;
+}
 Share body_share(long n) {
   const long t = omp_get_thread_num(), threads = omp_get_num_threads();
   const long blocks = sum_blocks(n);
@@ -233,6 +241,17 @@ void Simulation::evaluate_pair_forces() {
     pair_forces_avx2<Friction>(a, begin, end);
   else
     pair_forces_scalar<Friction>(a, begin, end);
+  if (in_step_lists_) {
+    // This thread's changed pairs, while their flags are in its cache (a scan of all flags
+    // by one thread after the step would pull the other threads' flags across).
+    std::vector<std::uint32_t>& changed = changed_pairs_[thread_index()];
+    const std::uint8_t* touch = contacts_.touching.data();
+    for (long k = begin; k < end; k += 8) {
+      if (k + 8 <= end && !any_flag_set(touch + k, kPairChanged)) continue;
+      for (long q = k; q < std::min(k + 8, end); ++q)
+        if (touch[q] & 2u) changed.push_back(static_cast<std::uint32_t>(q));
+    }
+  }
 #pragma omp barrier
 }
 
@@ -346,6 +365,7 @@ void Simulation::gather_forces() {
         block_wall = 0.0;
       }
       wall_touching_[i] = static_cast<std::uint8_t>(now | (((was ^ now) & 3u) << 2));
+      if (in_step_lists_ && ((was ^ now) & 3u) != 0) changed_walls_[thread_index()].push_back(static_cast<std::uint32_t>(i));
     }
     b.fx[i] = fx;
     b.fy[i] = fy;
@@ -478,6 +498,13 @@ void Simulation::step() {
   if (omp_in_parallel()) throw std::logic_error("Simulation::step called inside a parallel region");
   const bool plate = model_.has_plate_friction();
   rebuild_votes_.assign(static_cast<std::size_t>(threads_), 0);
+  in_step_lists_ = list_changes_;
+  if (list_changes_) {
+    changed_pairs_.resize(static_cast<std::size_t>(threads_));
+    changed_walls_.resize(static_cast<std::size_t>(threads_));
+    for (auto& list : changed_pairs_) list.clear();
+    for (auto& list : changed_walls_) list.clear();
+  }
   std::exception_ptr failure;  // a throw may not leave a parallel region: carried out instead
 #pragma omp parallel num_threads(threads_)
   {
@@ -520,24 +547,34 @@ void Simulation::restore_touching_flags() {
                                                     (b.y[i] + b.radius[i] - model_.box_y > 0.0 ? 2u : 0u));
 }
 
+void Simulation::list_contact_changes(bool on) {
+  list_changes_ = on;
+  in_step_lists_ = false;
+}
+
 void Simulation::contact_changes(std::vector<ContactChange>& out) const {
   out.clear();
-  // Changes are rare: test eight flags at a time and look closer only where one is set.
   const std::uint8_t* touch = contacts_.touching.data();
+  const std::uint8_t* wall = wall_touching_.data();
+  if (in_step_lists_) {  // the threads' lists from the last step, in share (so id) order
+    for (const auto& list : changed_pairs_)
+      for (std::uint32_t q : list) out.push_back({contacts_.first[q], contacts_.second[q], (touch[q] & 1u) != 0});
+    for (const auto& list : changed_walls_)
+      for (std::uint32_t i : list) {
+        if (wall[i] & 4u) out.push_back({i, kBottomWall, (wall[i] & 1u) != 0});
+        if (wall[i] & 8u) out.push_back({i, kTopWall, (wall[i] & 2u) != 0});
+      }
+    return;
+  }
+  // Changes are rare: test eight flags at a time and look closer only where one is set.
   const std::size_t pairs = contacts_.size();
-  auto any_set = [](const std::uint8_t* p, std::uint64_t mask) {
-    std::uint64_t word;
-    std::memcpy(&word, p, sizeof word);
-    return (word & mask) != 0;
-  };
-  constexpr std::uint64_t kPairChanged = 0x0202020202020202ULL, kWallChanged = 0x0c0c0c0c0c0c0c0cULL;
+  auto any_set = any_flag_set;
   for (std::size_t k = 0; k < pairs; k += 8) {
     if (k + 8 <= pairs && !any_set(touch + k, kPairChanged)) continue;
     for (std::size_t q = k; q < std::min(k + 8, pairs); ++q)
       if (touch[q] & 2u) out.push_back({contacts_.first[q], contacts_.second[q], (touch[q] & 1u) != 0});
   }
   if (!model_.has_walls()) return;
-  const std::uint8_t* wall = wall_touching_.data();
   const std::uint32_t n = static_cast<std::uint32_t>(wall_touching_.size());
   for (std::uint32_t k = 0; k < n; k += 8) {
     if (k + 8 <= n && !any_set(wall + k, kWallChanged)) continue;

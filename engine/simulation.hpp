@@ -104,6 +104,9 @@ class Simulation {
   }
   // Contacts that formed or broke in the last step, pairs in canonical order then walls.
   void contact_changes(std::vector<ContactChange>& out) const;
+  // Collect the changes inside each step, thread by thread (cheaper than a scan of every
+  // flag afterwards when they are wanted at every step, as the event stream does).
+  void list_contact_changes(bool on);
   // Every contact now, as "begin" records in the same order (the start of a stream).
   void current_contacts(std::vector<ContactChange>& out) const;
   // Every touching body pair with its forces (the force-chain network), canonical order.
@@ -151,6 +154,9 @@ class Simulation {
   std::vector<KickFactors> kick_factors_;
   std::vector<std::uint32_t> kick_class_;
   std::vector<ExternalForce> external_;
+  // Per thread: the pairs and wall-touching bodies whose contact changed in the last step.
+  std::vector<std::vector<std::uint32_t>> changed_pairs_, changed_walls_;
+  bool list_changes_ = false, in_step_lists_ = false;  // asked for; filled by the last step
   std::vector<std::uint8_t> rebuild_votes_;  // per thread: a body of its share needs a rebuild
   double tracer_contact_x_ = 0.0, tracer_contact_y_ = 0.0;
 };

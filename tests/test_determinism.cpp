@@ -150,22 +150,33 @@ TEST(Determinism, RestoredEngineReportsTheSameContactChanges) {
   Simulation reference(s.model(), setup.bodies, setup.has_tracer, 1);
   reference.run(400);
   Simulation restored = Simulation::restore(s.model(), reference.snapshot(), setup.has_tracer, 2);
-  std::vector<ContactChange> a, b;
+  // A third engine collects the changes inside its steps, thread by thread (as the event
+  // stream asks): the same list as the scan of every flag.
+  Simulation listed = Simulation::restore(s.model(), reference.snapshot(), setup.has_tracer, 3);
+  listed.list_contact_changes(true);
+  std::vector<ContactChange> a, b, c;
   long changes = 0, wall_changes = 0;
   for (int k = 0; k < 1500; ++k) {
     reference.step();
     restored.step();
+    listed.step();
     reference.contact_changes(a);
     restored.contact_changes(b);
+    listed.contact_changes(c);
     ASSERT_EQ(a.size(), b.size()) << "step " << reference.step_count();
+    ASSERT_EQ(a.size(), c.size()) << "step " << reference.step_count();
     for (std::size_t e = 0; e < a.size(); ++e) {
       ASSERT_EQ(a[e].first, b[e].first);
       ASSERT_EQ(a[e].second, b[e].second);
       ASSERT_EQ(a[e].begin, b[e].begin);
+      ASSERT_EQ(a[e].first, c[e].first);
+      ASSERT_EQ(a[e].second, c[e].second);
+      ASSERT_EQ(a[e].begin, c[e].begin);
       wall_changes += a[e].second >= kBottomWall;
     }
     changes += a.size();
   }
+
   EXPECT_GT(changes, 10) << "the scene must actually make and break contacts";
   EXPECT_EQ(reference.state_digest(), restored.state_digest());
   std::printf("contact changes compared: %ld (walls %ld)\n", changes, wall_changes);
@@ -249,4 +260,37 @@ TEST(Determinism, VectorPairLoopCornerCasesMatchTheScalarLoop) {
     ASSERT_EQ(scalar.state_digest(), vector.state_digest()) << "step " << k;
   }
   EXPECT_TRUE(std::isfinite(vector.kinetic_energy()));
+}
+
+// Wall contacts too: grains thrown at both walls, their changes collected in the step by two
+// threads, against the scan of every flag.
+TEST(Determinism, ListedWallContactChangesMatchTheScan) {
+  Model m;
+  m.box_x = 40;
+  m.box_y = 20;
+  m.rolling_resistance = 0.0;
+  Bodies b;
+  for (int k = 0; k < 60; ++k) {  // two rows of 30, 0.3 d from the walls
+    b.add(0.6 + 1.3 * (k / 2), k % 2 ? 0.8 : 19.2, 1.0, 1.0);
+    b.vy[k] = k % 2 ? -0.2 : 0.2;  // towards the nearer wall
+    b.vx[k] = 0.01 * (k % 5);
+  }
+  Simulation scan(m, b, false, 1), listed(m, b, false, 2);
+  listed.list_contact_changes(true);
+  std::vector<ContactChange> a, c;
+  long wall_changes = 0;
+  for (int k = 0; k < 4000; ++k) {
+    scan.step();
+    listed.step();
+    scan.contact_changes(a);
+    listed.contact_changes(c);
+    ASSERT_EQ(a.size(), c.size()) << "step " << k;
+    for (std::size_t e = 0; e < a.size(); ++e) {
+      ASSERT_EQ(a[e].first, c[e].first);
+      ASSERT_EQ(a[e].second, c[e].second);
+      ASSERT_EQ(a[e].begin, c[e].begin);
+      wall_changes += a[e].second >= kBottomWall;
+    }
+  }
+  EXPECT_GT(wall_changes, 100) << "grains must hit and leave both walls";
 }

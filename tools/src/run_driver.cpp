@@ -133,6 +133,7 @@ class Outputs {
         restored_start_(options.restored_start) {
     fs::create_directories(dir.checkpoints());
     if (scenario.boolean("output.events")) {
+      sim_.list_contact_changes(true);  // wanted at every step: collected inside it
       fs::create_directories(dir.events().parent_path());
       try {
         events_ = std::make_unique<EventWriter>(dir.events().string(), fingerprint_,
