@@ -54,17 +54,22 @@ lines.append("")
 # Drag law at mu = 0
 rows = table("drag_mu0")
 lines += ["## Drag law at mu = 0 (Fig. 4): F*/phi = k V*^2 through the origin, V* < 0.3", "",
-          "| grains | points | k (fit) | perfect fluid, e = 0.92, theta0 = 80 | with the effective e |", "|---|---|---|---|---|"]
+          "k from V_lab (the tracer's speed) and from V_rel (against the grains' centre of mass, which",
+          "drifts while the bed is not steady).", "",
+          "| grains | points | k from V_lab | k from V_rel | perfect fluid, e = 0.92, theta0 = 80 | with the effective e |",
+          "|---|---|---|---|---|---|"]
 for mu, label in (("0", "frictionless"), ("0.2", "frictional")):
     sel = [r for r in rows if r["friction"] == mu and num(r["V_mean"]) and num(r["V_mean"]) < 0.3]
     if not sel:
         continue
-    v2 = np.array([num(r["V_mean"]) ** 2 for r in sel])
     y = np.array([num(r["F_drag_mean"]) / float(r["phi"]) for r in sel])
-    k = float(np.sum(v2 * y) / np.sum(v2 * v2))
+    def k_of(column):
+        v2 = np.array([num(r[column]) ** 2 for r in sel])
+        return float(np.sum(v2 * y) / np.sum(v2 * v2))
     s = summary("drag_mu0", sel[0]["dir"])
     keff = s["perfect_fluid"]["F_over_phi_per_V2"] if s else float("nan")
-    lines.append(f"| {label} | {len(sel)} | {k:.1f} | 22.24 | {keff:.1f} (e = {s['perfect_fluid']['e_used']:.2f}) |")
+    lines.append(f"| {label} | {len(sel)} | {k_of('V_mean'):.1f} | {k_of('V_rel_mean'):.1f} | 22.24 | "
+                 f"{keff:.1f} (e = {s['perfect_fluid']['e_used']:.2f}) |")
 lines.append("")
 flags = {}
 for r in rows:
