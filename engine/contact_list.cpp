@@ -1,6 +1,7 @@
 // Verlet-list construction. Rebuild timing is invisible in the results: only touching
 // pairs produce force, springs travel with their (first, second) key, and each body's
-// incident pairs are ordered by partner id. Serial and allocation-free once warmed up.
+// incident pairs are ordered by partner id. Serial; its scratch is given back after each
+// rebuild (rebuilds are rare, so holding it would cost memory for nothing).
 #include "engine/contact_list.hpp"
 
 #include <algorithm>
@@ -147,6 +148,11 @@ void ContactList::rebuild(const Bodies& bodies, const Model& model, bool has_tra
     incident[row_[first[k]]++] = k << 1;
     incident[row_[second[k]]++] = (k << 1) | 1u;
   }
+
+  // The cell list and the row scratch are not needed until the next rebuild either.
+  std::vector<std::uint32_t>().swap(cell_start_);
+  std::vector<std::uint32_t>().swap(cell_bodies_);
+  std::vector<std::uint32_t>().swap(row_);
 
   x_at_build_ = bodies.x;
   y_at_build_ = bodies.y;

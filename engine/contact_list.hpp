@@ -39,7 +39,7 @@ class ContactList {
  private:
   std::vector<double> x_at_build_, y_at_build_;
   std::vector<std::int32_t> image_x_at_build_, image_y_at_build_;
-  // Scratch, kept to avoid allocation at every rebuild.
+  // Scratch of a rebuild (released at its end).
   std::vector<std::uint32_t> cell_start_, cell_bodies_, row_;
   std::vector<std::uint32_t> new_first_, new_second_;
   std::vector<double> new_spring_;

@@ -58,6 +58,14 @@ out="$here/results/$(date +%Y-%m-%d).md"
   run walls_frictionless walls_full.toml --threads 1 --set grains.mu_s=0
   run walls_mu_1e-3 walls_full.toml --threads 1 --set grains.mu_s=0 --set plate.mu=1e-3
   run small_box_for_memory walls_full.toml --threads 1 --set box.lx=105
+  # Marginal memory between a 105 x 105 and a 420 x 105 box (the 210 x 105 packing tiled
+  # twice), both read from packing files (no packing's freed buffers in the heap): RSS moves
+  # by +-0.3 MB from run to run, so a large N2 - N1 keeps that under 15 B per particle.
+  "$bin" export "$work/walls_full_T1" --step 0 --out "$work/walls_210.data" >/dev/null
+  /usr/bin/python3 "$here/tile_data.py" "$work/walls_210.data" "$work/walls_420.data" 2
+  "$bin" export "$work/small_box_for_memory" --step 0 --out "$work/walls_105.data" >/dev/null
+  run memory_420x105 walls_full.toml --threads 1 --set box.lx=420 --initial "$work/walls_420.data"
+  run memory_105x105 walls_full.toml --threads 1 --set box.lx=105 --initial "$work/walls_105.data"
   echo
   echo "Pair loop: $(field "$work/periodic_lammps_T1" "['pair_kernel']") (chosen at run time)."
   echo
@@ -66,14 +74,14 @@ out="$here/results/$(date +%Y-%m-%d).md"
   /usr/bin/python3 - "$lammps_ns" "$t1" "$t2" "$q" "$fr" "$work" <<'PY'
 import json, sys
 lammps, t1, t2, quiet, fr = map(float, sys.argv[1:6]); work = sys.argv[6]
-big = json.load(open(f"{work}/walls_full_T1/summary.json")); small = json.load(open(f"{work}/small_box_for_memory/summary.json"))
+big = json.load(open(f"{work}/memory_420x105/summary.json")); small = json.load(open(f"{work}/memory_105x105/summary.json"))
 marginal = (big["memory"]["rss_bytes"] - small["memory"]["rss_bytes"]) / (big["particles"] - small["particles"])
 engine = (big["memory"]["engine_bytes"] - small["memory"]["engine_bytes"]) / (big["particles"] - small["particles"])
 print(f"- speed against LAMMPS, one thread, same scene and packing: **{lammps / t1:.2f}x** ({lammps:.1f} / {t1:.1f} ns per particle-step)")
 print(f"- two threads against one: {t1 / t2:.2f}x")
 print(f"- events and checkpoints at default intervals cost {100 * (t1 - quiet) / quiet:+.1f}% against none")
 print(f"- frictionless against frictional: {fr / t1:.2f} of the cost")
-print(f"- marginal memory: {marginal:.0f} B per particle, (RSS(N2) - RSS(N1)) / (N2 - N1) between the 210 x 105 and 105 x 105 walls scenes")
+print(f"- marginal memory: {marginal:.0f} B per particle, (RSS(N2) - RSS(N1)) / (N2 - N1) between the 420 x 105 and 105 x 105 walls scenes ({big['particles']} and {small['particles']} bodies), read from packing files")
 print(f"  (RSS moves with the allocator; the engine's own arrays hold {engine:.0f} B per particle, by capacity)")
 PY
   echo
