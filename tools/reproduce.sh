@@ -1,6 +1,6 @@
 #!/bin/bash
 # Runs the paper's reduced set (scenarios/paper/*_reduced.toml: full box, one seed, 500 to 800
-# tau; about 1.5 hours on 2 cores) and writes every figure into runs/paper_reduced/figures/.
+# tau; about an hour on 2 cores) and writes every figure into runs/paper_reduced/figures/.
 # Resumable: run it again after an interruption. REPRODUCE_SMOKE=1 runs the same pipeline on
 # a tiny box in a minute (for checking the pipeline, not the physics).
 set -euo pipefail
@@ -46,7 +46,7 @@ done
 echo "== fields in the tracer frame (Fig. 2)"
 for d in "$out"/drag_mu0/phi0.76_F0.35_mu0_seed1 "$out"/drag_mu0/phi0.76_F0.35_mu0.2_seed1; do
   "$bin" fields "$d" --from $((steps - tail)) --to "$steps" --every 100 >/dev/null
-  cp "$d"/fields/*.png "$fig/fields_$(basename "$d").png" 2>/dev/null || true
+  cp "$d/fields/fields_$((steps - tail))_$steps.png" "$fig/fields_$(basename "$d").png"
 done
 echo "== yield-force fits (Figs. 5-6) and force chains (Fig. 5b)"
 "$bin" fit $(for d in "$out"/yield/phi*; do [ -f "$d/summary.json" ] && echo "$d"; done) --out "$fig/yield_fit"
