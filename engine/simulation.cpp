@@ -68,6 +68,8 @@ void Simulation::rebuild_contacts() {
 // Everything but the first force evaluation: factors, drives and the constant forces.
 Simulation::Simulation(const Model& model, Bodies bodies, bool has_tracer, int threads, RestoreTag)
     : model_(model), bodies_(std::move(bodies)), has_tracer_(has_tracer) {
+  // Its force evaluation shares bodies among the innermost team (see step()).
+  if (omp_in_parallel()) throw std::logic_error("a Simulation cannot be built inside a parallel region");
   set_threads(threads);
   bodies_.shrink_to_fit();
   const std::size_t n = bodies_.size();
@@ -496,6 +498,7 @@ void Simulation::step() {
   // The phases' barriers and shares bind to the innermost team: inside a caller's parallel
   // region they would bind to the caller's.
   if (omp_in_parallel()) throw std::logic_error("Simulation::step called inside a parallel region");
+  if (failed_step_) throw std::logic_error("this engine's last step failed part-way; restore a snapshot instead");
   const bool plate = model_.has_plate_friction();
   rebuild_votes_.assign(static_cast<std::size_t>(threads_), 0);
   in_step_lists_ = list_changes_;
@@ -524,7 +527,13 @@ void Simulation::step() {
       if (plate) half_kick<true>(); else half_kick<false>();
     }
   }
-  if (failure) std::rethrow_exception(failure);
+  if (failure) {
+    // The bodies have drifted but the list may be half built: no further step, and no
+    // contact changes from lists that this step did not fill.
+    failed_step_ = true;
+    in_step_lists_ = false;
+    std::rethrow_exception(failure);
+  }
   ++step_;
 }
 

@@ -157,6 +157,7 @@ class Simulation {
   // Per thread: the pairs and wall-touching bodies whose contact changed in the last step.
   std::vector<std::vector<std::uint32_t>> changed_pairs_, changed_walls_;
   bool list_changes_ = false, in_step_lists_ = false;  // asked for; filled by the last step
+  bool failed_step_ = false;  // a step threw part-way (its list rebuild failed)
   std::vector<std::uint8_t> rebuild_votes_;  // per thread: a body of its share needs a rebuild
   double tracer_contact_x_ = 0.0, tracer_contact_y_ = 0.0;
 };

@@ -262,24 +262,28 @@ TEST(Determinism, VectorPairLoopCornerCasesMatchTheScalarLoop) {
   EXPECT_TRUE(std::isfinite(vector.kinetic_energy()));
 }
 
-// Wall contacts too: grains thrown at both walls, their changes collected in the step by two
-// threads, against the scan of every flag.
+// Wall contacts too: grains thrown at both walls (four blocks of 64 bodies, so that every
+// thread has a share), their changes collected in the step by 2 or 3 threads, with the
+// thread count and the listing switched between steps, against the scan of every flag.
 TEST(Determinism, ListedWallContactChangesMatchTheScan) {
   Model m;
-  m.box_x = 40;
+  m.box_x = 140;
   m.box_y = 20;
   m.rolling_resistance = 0.0;
   Bodies b;
-  for (int k = 0; k < 60; ++k) {  // two rows of 30, 0.3 d from the walls
+  for (int k = 0; k < 200; ++k) {  // two rows of 100, 0.3 d from the walls
     b.add(0.6 + 1.3 * (k / 2), k % 2 ? 0.8 : 19.2, 1.0, 1.0);
     b.vy[k] = k % 2 ? -0.2 : 0.2;  // towards the nearer wall
     b.vx[k] = 0.01 * (k % 5);
   }
-  Simulation scan(m, b, false, 1), listed(m, b, false, 2);
+  Simulation scan(m, b, false, 1), listed(m, b, false, 3);
   listed.list_contact_changes(true);
   std::vector<ContactChange> a, c;
   long wall_changes = 0;
   for (int k = 0; k < 4000; ++k) {
+    if (k % 500 == 250) listed.set_threads(k % 1000 == 250 ? 2 : 3);
+    if (k == 1700) listed.list_contact_changes(false);
+    if (k == 1800) listed.list_contact_changes(true);
     scan.step();
     listed.step();
     scan.contact_changes(a);
@@ -292,5 +296,6 @@ TEST(Determinism, ListedWallContactChangesMatchTheScan) {
       wall_changes += a[e].second >= kBottomWall;
     }
   }
-  EXPECT_GT(wall_changes, 100) << "grains must hit and leave both walls";
+  EXPECT_GT(wall_changes, 300) << "grains must hit and leave both walls";
+  EXPECT_EQ(scan.state_digest(), listed.state_digest());
 }

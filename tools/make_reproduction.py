@@ -62,14 +62,17 @@ for mu, label in (("0", "frictionless"), ("0.2", "frictional")):
     sel = [r for r in rows if r["friction"] == mu and num(r["V_mean"]) and num(r["V_mean"]) < 0.3]
     if not sel:
         continue
-    y = np.array([num(r["F_drag_mean"]) / float(r["phi"]) for r in sel])
-    def k_of(column):
-        v2 = np.array([num(r[column]) ** 2 for r in sel])
+    def k_of(column):  # over the rows that have both numbers
+        use = [r for r in sel if num(r[column]) is not None and num(r["F_drag_mean"]) is not None]
+        if not use:
+            return float("nan")
+        v2 = np.array([num(r[column]) ** 2 for r in use])
+        y = np.array([num(r["F_drag_mean"]) / float(r["phi"]) for r in use])
         return float(np.sum(v2 * y) / np.sum(v2 * v2))
     s = summary("drag_mu0", sel[0]["dir"])
-    keff = s["perfect_fluid"]["F_over_phi_per_V2"] if s else float("nan")
+    pf = s["perfect_fluid"] if s else {"F_over_phi_per_V2": float("nan"), "e_used": float("nan")}
     lines.append(f"| {label} | {len(sel)} | {k_of('V_mean'):.1f} | {k_of('V_rel_mean'):.1f} | 22.24 | "
-                 f"{keff:.1f} (e = {s['perfect_fluid']['e_used']:.2f}) |")
+                 f"{pf['F_over_phi_per_V2']:.1f} (e = {pf['e_used']:.2f}) |")
 lines.append("")
 flags = {}
 for r in rows:

@@ -45,8 +45,11 @@ for d in "$out"/drag_mu0/phi*; do
 done
 echo "== fields in the tracer frame (Fig. 2)"
 for d in "$out"/drag_mu0/phi0.76_F0.35_mu0_seed1 "$out"/drag_mu0/phi0.76_F0.35_mu0.2_seed1; do
+  [ -f "$d/summary.json" ] || { echo "NOTE: $d did not finish: no fields"; continue; }
   "$bin" fields "$d" --from $((steps - tail)) --to "$steps" --every 100 >/dev/null
-  cp "$d/fields/fields_$((steps - tail))_$steps.png" "$fig/fields_$(basename "$d").png"
+  # Without matplotlib `fields` writes its data but no PNG: say so and go on.
+  cp "$d/fields/fields_$((steps - tail))_$steps.png" "$fig/fields_$(basename "$d").png" ||
+    echo "NOTE: no fields figure for $d"
 done
 echo "== yield-force fits (Figs. 5-6) and force chains (Fig. 5b)"
 "$bin" fit $(for d in "$out"/yield/phi*; do [ -f "$d/summary.json" ] && echo "$d"; done) --out "$fig/yield_fit"
