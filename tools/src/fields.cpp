@@ -14,6 +14,7 @@
 #include <vector>
 
 #include "engine/simulation.hpp"
+#include "tools/src/h5_dataset.hpp"
 #include "tools/src/initial_state.hpp"
 #include "tools/src/replay_commands.hpp"
 #include "tools/src/run_command.hpp"
@@ -32,16 +33,6 @@ struct Accumulators {
       v->assign(static_cast<std::size_t>(side) * side, 0.0);
   }
 };
-
-void write_h5(hid_t file, const char* name, const std::vector<double>& v, int n, const std::string& path) {
-  const hsize_t dims[2] = {static_cast<hsize_t>(n), static_cast<hsize_t>(n)};  // [iy][ix]
-  const hid_t space = H5Screate_simple(2, dims, nullptr);
-  const hid_t set = H5Dcreate2(file, name, H5T_NATIVE_DOUBLE, space, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT);
-  const herr_t status = set < 0 ? -1 : H5Dwrite(set, H5T_NATIVE_DOUBLE, H5S_ALL, H5S_ALL, H5P_DEFAULT, v.data());
-  if (set >= 0) H5Dclose(set);
-  H5Sclose(space);
-  if (status < 0) throw RunFailure("cannot write " + std::string(name) + " in " + path);
-}
 
 }  // namespace
 
@@ -157,7 +148,9 @@ int fields_command(const std::vector<std::string>& dirs, const FieldOptions& o) 
       {"velocity_y", &uy},          {"temperature", &temperature}, {"kinetic_pressure_xx", &pkxx},
       {"kinetic_pressure_yy", &pkyy}, {"kinetic_pressure_xy", &pkxy}, {"contact_pressure_xx", &pcxx},
       {"contact_pressure_xy", &pcxy}, {"contact_pressure_yx", &pcyx}, {"contact_pressure_yy", &pcyy}};
-  for (const auto& [name, values] : datasets) write_h5(file, name, *values, side, h5);
+  const hsize_t n = static_cast<hsize_t>(side);
+  for (const auto& [name, values] : datasets)  // [iy][ix]
+    write_h5_dataset(file, name, H5T_NATIVE_DOUBLE, values->data(), {n, n}, h5);
   H5Fclose(file);
 
   // XDMF companion: a 2D co-rectilinear mesh of cell-centred attributes, for ParaView.

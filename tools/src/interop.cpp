@@ -15,6 +15,7 @@
 
 #include "checkpoint/checkpoint.hpp"
 #include "engine/simulation.hpp"
+#include "tools/src/h5_dataset.hpp"
 #include "tools/src/initial_state.hpp"
 #include "tools/src/replay_commands.hpp"
 #include "tools/src/run_command.hpp"
@@ -121,16 +122,10 @@ void write_vtk(const Simulation& sim, const std::string& path, const std::string
   check_written(out, path);
 }
 
-// One 1-D dataset in an HDF5 file (chains output; plain, uncompressed, readable anywhere).
+// One 1-D dataset of the chains output.
 template <class T>
 void h5_write(hid_t file, const char* name, const std::vector<T>& v, hid_t type, const std::string& path) {
-  const hsize_t n = v.size();
-  const hid_t space = H5Screate_simple(1, &n, nullptr);
-  const hid_t set = H5Dcreate2(file, name, type, space, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT);
-  const herr_t status = set < 0 ? -1 : H5Dwrite(set, type, H5S_ALL, H5S_ALL, H5P_DEFAULT, v.data());
-  if (set >= 0) H5Dclose(set);
-  H5Sclose(space);
-  if (status < 0) throw RunFailure("cannot write dataset " + std::string(name) + " in " + path);
+  write_h5_dataset(file, name, type, v.data(), {static_cast<hsize_t>(v.size())}, path);
 }
 
 }  // namespace
