@@ -15,6 +15,10 @@
 
 #include "replay/event_stream.hpp"
 
+#include "tests/test_util.hpp"
+
+using dragsim_test::slurp;
+
 namespace fs = std::filesystem;
 using namespace dragsim;
 
@@ -34,10 +38,6 @@ class EventStream : public ::testing::Test {
   fs::path dir_;
 };
 
-std::string slurp(const std::string& p) {
-  std::ifstream in(p, std::ios::binary);
-  return {std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
-}
 // Writes a new file each time: rewriting a truncated file makes ext4 flush it on close.
 void spit(const std::string& p, const std::string& bytes) {
   fs::remove(p);

@@ -13,17 +13,16 @@
 
 #include "engine/contact_list.hpp"
 
+#include "tests/test_util.hpp"
+
+using dragsim_test::kBinary;
+using dragsim_test::kDemo;
+using dragsim_test::sh;
+
 namespace fs = std::filesystem;
 
 namespace {
 
-const std::string kBinary = DRAGSIM_BINARY;
-const std::string kDemo = std::string(DRAGSIM_SOURCE_DIR) + "/scenarios/demo.toml";
-
-int sh(const std::string& command) {
-  const int status = std::system((command + " >/dev/null 2>&1").c_str());
-  return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-}
 
 std::vector<double> read_field(const std::string& path, const char* name) {
   const hid_t file = H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT);

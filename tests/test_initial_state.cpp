@@ -16,22 +16,19 @@
 #include <string>
 #include <vector>
 
+#include "tests/test_util.hpp"
+
+using dragsim_test::kDemo;
+using dragsim_test::slurp;
+
 namespace dragsim {
 namespace {
 
 namespace fs = std::filesystem;
 
-const std::string kDemo = std::string(DRAGSIM_SOURCE_DIR) + "/scenarios/demo.toml";
 
 #define EXPECT_CONTAINS(haystack, needle) \
   EXPECT_NE(std::string(haystack).find(needle), std::string::npos) << "'" << (haystack) << "' lacks '" << (needle) << "'"
-
-std::string slurp(const fs::path& p) {
-  std::ifstream in(p);
-  std::stringstream b;
-  b << in.rdbuf();
-  return b.str();
-}
 
 class InitialState : public ::testing::Test {
  protected:

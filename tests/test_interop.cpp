@@ -16,18 +16,17 @@
 #include "tools/src/initial_state.hpp"
 #include "tools/src/scenario.hpp"
 
+#include "tests/test_util.hpp"
+
+using dragsim_test::kBinary;
+using dragsim_test::kDemo;
+using dragsim_test::sh;
+
 namespace fs = std::filesystem;
 using namespace dragsim;
 
 namespace {
 
-const std::string kBinary = DRAGSIM_BINARY;
-const std::string kDemo = std::string(DRAGSIM_SOURCE_DIR) + "/scenarios/demo.toml";
-
-int sh(const std::string& command) {
-  const int status = std::system((command + " >/dev/null 2>&1").c_str());
-  return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-}
 
 class Interop : public ::testing::Test {
  protected:

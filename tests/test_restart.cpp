@@ -21,13 +21,18 @@
 #include "tools/src/scenario.hpp"
 #include "tools/src/scene_setup.hpp"
 
+#include "tests/test_util.hpp"
+
+using dragsim_test::kBinary;
+using dragsim_test::kDemo;
+using dragsim_test::sh;
+using dragsim_test::slurp;
+
 namespace fs = std::filesystem;
 using namespace dragsim;
 
 namespace {
 
-const std::string kBinary = DRAGSIM_BINARY;
-const std::string kDemo = std::string(DRAGSIM_SOURCE_DIR) + "/scenarios/demo.toml";
 // The CI restart scene: ~800 grains, a D = 6 tracer, frictional, plate friction, a thin
 // skin so that list rebuilds fall inside short runs.
 const std::vector<std::string> kScene = {"box.lx=40", "box.ly=30", "tracer.diameter=6", "tracer.force=1", "plate.mu=1e-3",
@@ -40,11 +45,6 @@ std::string sets(const std::vector<std::string>& extra = {}) {
   return s;
 }
 
-int sh(const std::string& command) {
-  const int status = std::system((command + " >/dev/null 2>&1").c_str());
-  return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-}
-
 std::string output_of(const std::string& command, int* code = nullptr) {
   std::string text;
   FILE* p = popen((command + " 2>&1").c_str(), "r");
@@ -53,13 +53,6 @@ std::string output_of(const std::string& command, int* code = nullptr) {
   const int status = pclose(p);
   if (code) *code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
   return text;
-}
-
-std::string slurp(const fs::path& p) {
-  std::ifstream in(p, std::ios::binary);
-  std::stringstream s;
-  s << in.rdbuf();
-  return s.str();
 }
 
 std::string digest_of(const fs::path& dir) {

@@ -8,20 +8,12 @@
 #include <fstream>
 #include <sstream>
 
-namespace fs = std::filesystem;
+#include "tests/test_util.hpp"
 
-namespace {
-std::string slurp(const fs::path& p) {
-  std::ifstream in(p);
-  std::stringstream s;
-  s << in.rdbuf();
-  return s.str();
-}
-int sh(const std::string& c) {
-  const int status = std::system((c + " >/dev/null 2>&1").c_str());
-  return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-}
-}  // namespace
+using dragsim_test::slurp;
+using dragsim_test::sh;
+
+namespace fs = std::filesystem;
 
 TEST(Sweep, TableIsIndependentOfWorkersAndInterruptions) {
   const fs::path root = fs::temp_directory_path() / ("dragsim_sweep_" + std::to_string(getpid()));
