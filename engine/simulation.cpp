@@ -42,6 +42,17 @@ bool any_flag_set(const std::uint8_t* p, std::uint64_t mask) {
   std::memcpy(&word, p, sizeof word);
   return (word & mask) != 0;
 }
+// Calls visit(q) for each q in [begin, end) whose flag has a bit of `mask` set. Changes are
+// rare: eight flags are tested at a time, and looked at closer only where one is set.
+template <class Visit>
+void for_each_flagged(const std::uint8_t* flags, long begin, long end, std::uint64_t mask, Visit visit) {
+  const auto bits = static_cast<std::uint8_t>(mask & 0xffu);
+  for (long k = begin; k < end; k += 8) {
+    if (k + 8 <= end && !any_flag_set(flags + k, mask)) continue;
+    for (long q = k; q < std::min(k + 8, end); ++q)
+      if (flags[q] & bits) visit(q);
+  }
+}
 Share body_share(long n) {
   const long t = omp_get_thread_num(), threads = omp_get_num_threads();
   const long blocks = sum_blocks(n);
@@ -247,12 +258,8 @@ void Simulation::evaluate_pair_forces() {
     // This thread's changed pairs, while their flags are in its cache (a scan of all flags
     // by one thread after the step would pull the other threads' flags across).
     std::vector<std::uint32_t>& changed = changed_pairs_[thread_index()];
-    const std::uint8_t* touch = contacts_.touching.data();
-    for (long k = begin; k < end; k += 8) {
-      if (k + 8 <= end && !any_flag_set(touch + k, kPairChanged)) continue;
-      for (long q = k; q < std::min(k + 8, end); ++q)
-        if (touch[q] & 2u) changed.push_back(static_cast<std::uint32_t>(q));
-    }
+    for_each_flagged(contacts_.touching.data(), begin, end, kPairChanged,
+                     [&](long q) { changed.push_back(static_cast<std::uint32_t>(q)); });
   }
 #pragma omp barrier
 }
@@ -565,33 +572,21 @@ void Simulation::contact_changes(std::vector<ContactChange>& out) const {
   out.clear();
   const std::uint8_t* touch = contacts_.touching.data();
   const std::uint8_t* wall = wall_touching_.data();
+  auto add_pair = [&](long q) { out.push_back({contacts_.first[q], contacts_.second[q], (touch[q] & 1u) != 0}); };
+  auto add_walls = [&](long body) {
+    const auto i = static_cast<std::uint32_t>(body);
+    if (wall[i] & 4u) out.push_back({i, kBottomWall, (wall[i] & 1u) != 0});
+    if (wall[i] & 8u) out.push_back({i, kTopWall, (wall[i] & 2u) != 0});
+  };
   if (in_step_lists_) {  // the threads' lists from the last step, in share (so id) order
     for (const auto& list : changed_pairs_)
-      for (std::uint32_t q : list) out.push_back({contacts_.first[q], contacts_.second[q], (touch[q] & 1u) != 0});
+      for (std::uint32_t q : list) add_pair(q);
     for (const auto& list : changed_walls_)
-      for (std::uint32_t i : list) {
-        if (wall[i] & 4u) out.push_back({i, kBottomWall, (wall[i] & 1u) != 0});
-        if (wall[i] & 8u) out.push_back({i, kTopWall, (wall[i] & 2u) != 0});
-      }
+      for (std::uint32_t i : list) add_walls(i);
     return;
   }
-  // Changes are rare: test eight flags at a time and look closer only where one is set.
-  const std::size_t pairs = contacts_.size();
-  auto any_set = any_flag_set;
-  for (std::size_t k = 0; k < pairs; k += 8) {
-    if (k + 8 <= pairs && !any_set(touch + k, kPairChanged)) continue;
-    for (std::size_t q = k; q < std::min(k + 8, pairs); ++q)
-      if (touch[q] & 2u) out.push_back({contacts_.first[q], contacts_.second[q], (touch[q] & 1u) != 0});
-  }
-  if (!model_.has_walls()) return;
-  const std::uint32_t n = static_cast<std::uint32_t>(wall_touching_.size());
-  for (std::uint32_t k = 0; k < n; k += 8) {
-    if (k + 8 <= n && !any_set(wall + k, kWallChanged)) continue;
-    for (std::uint32_t i = k; i < std::min(k + 8, n); ++i) {
-      if (wall[i] & 4u) out.push_back({i, kBottomWall, (wall[i] & 1u) != 0});
-      if (wall[i] & 8u) out.push_back({i, kTopWall, (wall[i] & 2u) != 0});
-    }
-  }
+  for_each_flagged(touch, 0, static_cast<long>(contacts_.size()), kPairChanged, add_pair);
+  if (model_.has_walls()) for_each_flagged(wall, 0, static_cast<long>(wall_touching_.size()), kWallChanged, add_walls);
 }
 
 void Simulation::current_contacts(std::vector<ContactChange>& out) const {
