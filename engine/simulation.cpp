@@ -90,10 +90,11 @@ Simulation::Simulation(const Model& model, Bodies bodies, bool has_tracer, int t
   wall_spring_top_.assign(n, 0.0);
   // Sums for the force balance and the grains' momentum, per block of bodies; none for
   // features the scene does not have.
-  if (model_.has_walls()) block_wall_fx_.assign(sum_blocks(static_cast<long>(n)), 0.0);
-  if (model_.has_plate_friction()) block_plate_fx_.assign(sum_blocks(static_cast<long>(n)), 0.0);
-  block_px_.assign(sum_blocks(static_cast<long>(n)), 0.0);
-  block_py_.assign(sum_blocks(static_cast<long>(n)), 0.0);
+  const auto blocks = static_cast<std::size_t>(sum_blocks(static_cast<long>(n)));
+  if (model_.has_walls()) block_wall_fx_.assign(blocks, 0.0);
+  if (model_.has_plate_friction()) block_plate_fx_.assign(blocks, 0.0);
+  block_px_.assign(blocks, 0.0);
+  block_py_.assign(blocks, 0.0);
   if (model_.has_walls()) wall_touching_.assign(n, 0);
   if (has_tracer_ && model_.tracer_drive == TracerDrive::velocity)
     bodies_.inv_mass[0] = 0.0;  // prescribed velocity: contact forces do not move it
