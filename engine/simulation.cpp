@@ -15,6 +15,7 @@
 #include <cstring>
 #include <exception>
 #include <stdexcept>
+#include <string>
 
 #include <omp.h>
 
@@ -212,6 +213,7 @@ Simulation Simulation::restore(const Model& model, EngineState state, bool has_t
 }
 
 EngineState Simulation::snapshot() const {
+  require_complete("snapshot");
   EngineState s;
   s.step = step_;
   s.bodies = bodies_;
@@ -446,9 +448,11 @@ void Simulation::half_kick() {
 }
 
 // The first half-kick fused with the drift and the Verlet-skin check, in one pass over the
-// bodies. Returns true when some body has moved more than half the skin since the last
-// list rebuild (max is exact in any order, so this never depends on threads).
-template <bool PlateFriction>
+// bodies, after the last step's second half-kick when that step left it pending (its sums
+// are not kept: nothing reads them before the next complete step renews them). Returns
+// true when some body has moved more than half the skin since the last list rebuild (max
+// is exact in any order, so this never depends on threads).
+template <bool PlateFriction, bool FinishPendingKick>
 bool Simulation::kick_drift() {
   Bodies& b = bodies_;
   const long n = static_cast<long>(b.size());
@@ -465,7 +469,9 @@ bool Simulation::kick_drift() {
   double worst = 0.0;
   const Share share = body_share(n);
   for (long i = share.begin; i < share.end; ++i) {
-    kick_body<PlateFriction>(b, i, h, plate_dv, factors[kind[i]]);
+    const KickFactors& f = factors[kind[i]];
+    if (FinishPendingKick) kick_body<PlateFriction>(b, i, h, plate_dv, f);
+    kick_body<PlateFriction>(b, i, h, plate_dv, f);
     double x = b.x[i] + dt * b.vx[i];
     if (x >= lx) { x -= lx; ++b.image_x[i]; }
     else if (x < 0.0) { x += lx; --b.image_x[i]; }
@@ -502,12 +508,13 @@ bool Simulation::kick_drift() {
 // One parallel region per step: each thread runs every phase on its own share of the
 // bodies, with barriers between the phases, which cost less than starting a team for each
 // (about 1.4 against 3 us on 2 cores here).
-void Simulation::step() {
+void Simulation::step(StepEnd end) {
   // The phases' barriers and shares bind to the innermost team: inside a caller's parallel
   // region they would bind to the caller's.
   if (omp_in_parallel()) throw std::logic_error("Simulation::step called inside a parallel region");
   if (failed_step_) throw std::logic_error("this engine's last step failed part-way; restore a snapshot instead");
   const bool plate = model_.has_plate_friction();
+  const bool finish_kick = kick_pending_, complete = end == StepEnd::complete;
   rebuild_votes_.assign(static_cast<std::size_t>(threads_), 0);
   in_step_lists_ = list_changes_;
   if (list_changes_) {
@@ -519,7 +526,9 @@ void Simulation::step() {
   std::exception_ptr failure;  // a throw may not leave a parallel region: carried out instead
 #pragma omp parallel num_threads(threads_)
   {
-    const bool moved = plate ? kick_drift<true>() : kick_drift<false>();
+    bool moved;
+    if (plate) moved = finish_kick ? kick_drift<true, true>() : kick_drift<true, false>();
+    else moved = finish_kick ? kick_drift<false, true>() : kick_drift<false, false>();
     if (moved) {
 #pragma omp single
       {
@@ -532,9 +541,12 @@ void Simulation::step() {
     }
     if (!failure) {  // the same on every thread: read after the single's barrier
       evaluate_forces();
-      if (plate) half_kick<true>(); else half_kick<false>();
+      if (complete) {
+        if (plate) half_kick<true>(); else half_kick<false>();
+      }
     }
   }
+  kick_pending_ = false;
   if (failure) {
     // The bodies have drifted but the list may be half built: no further step, and no
     // contact changes from lists that this step did not fill.
@@ -542,7 +554,25 @@ void Simulation::step() {
     in_step_lists_ = false;
     std::rethrow_exception(failure);
   }
+  kick_pending_ = !complete;
   ++step_;
+}
+
+void Simulation::complete_kick() {
+  if (!kick_pending_) return;
+  if (omp_in_parallel()) throw std::logic_error("Simulation::complete_kick called inside a parallel region");
+  const bool plate = model_.has_plate_friction();
+#pragma omp parallel num_threads(threads_)
+  {
+    if (plate) half_kick<true>(); else half_kick<false>();
+  }
+  kick_pending_ = false;
+}
+
+void Simulation::require_complete(const char* what) const {
+  if (kick_pending_)
+    throw std::logic_error(std::string(what) + ": the last step left its second half-kick pending "
+                           "(StepEnd::kick_pending); call complete_kick() first");
 }
 
 // Touching flags as the last force evaluation left them: they depend on positions only,
@@ -621,6 +651,7 @@ void Simulation::force_chain(std::vector<ChainContact>& out) const {
 // so they never depend on threads.
 
 ForceBalance Simulation::force_balance() const {
+  require_complete("force_balance");  // the plate's force comes from the second half-kick
   ForceBalance f;
   f.tracer_contact_x = tracer_contact_x_;
   f.tracer_contact_y = tracer_contact_y_;
@@ -630,6 +661,7 @@ ForceBalance Simulation::force_balance() const {
 }
 
 void Simulation::grain_mean_velocity(double& vx, double& vy) const {
+  require_complete("grain_mean_velocity");
   double px = 0.0, py = 0.0;
   for (double p : block_px_) px += p;
   for (double p : block_py_) py += p;
@@ -638,6 +670,7 @@ void Simulation::grain_mean_velocity(double& vx, double& vy) const {
 }
 
 double Simulation::kinetic_energy() const {
+  require_complete("kinetic_energy");
   double e = 0.0;
   const Bodies& b = bodies_;
   for (std::size_t i = 0; i < b.size(); ++i)
@@ -754,6 +787,7 @@ class Hasher {
 }  // namespace
 
 std::uint64_t Simulation::state_digest() const {
+  require_complete("state_digest");
   Hasher h;
   const Bodies& b = bodies_;
   h.add(static_cast<std::uint64_t>(step_));

@@ -56,6 +56,14 @@ struct ChainContact {
   double normal_force, tangential_force;  // along n (repulsive > 0) and t = e_z x n
 };
 
+// How a step ends. kick_pending leaves its second half-kick to the next step, which does it
+// in the same pass over the bodies as its own first half-kick: the same operations in the
+// same order, so the same bits as complete steps, with one pass over the bodies less per
+// step. Until then velocities are half a step behind, so everything that reads them
+// (bodies(), energies, momenta, force_balance, snapshot, digest) refuses: call
+// complete_kick() first. Positions, contact changes and force chains may be read.
+enum class StepEnd { complete, kick_pending };
+
 class Simulation {
  public:
   // bodies: body 0 is the tracer when has_tracer. Forces are evaluated at once, so the
@@ -68,10 +76,14 @@ class Simulation {
   static Simulation restore(const Model& model, EngineState state, bool has_tracer, int threads = 1);
   EngineState snapshot() const;
 
-  void step();
+  void step(StepEnd end = StepEnd::complete);
+  // `steps` steps, the last one complete.
   void run(long steps) {
-    for (long s = 0; s < steps; ++s) step();
+    for (long s = 0; s < steps; ++s) step(s + 1 < steps ? StepEnd::kick_pending : StepEnd::complete);
   }
+  // Does the second half-kick a kick_pending step left (nothing if none is pending).
+  void complete_kick();
+  bool kick_pending() const { return kick_pending_; }
 
   // A constant extra force on one body (the tracer's F_ex is one; tests add loads).
   void add_external_force(std::uint32_t body, double fx, double fy);
@@ -81,7 +93,10 @@ class Simulation {
   PairKernel pair_kernel() const { return kernel_; }
 
   const Model& model() const { return model_; }
-  const Bodies& bodies() const { return bodies_; }
+  const Bodies& bodies() const {
+    require_complete("bodies");
+    return bodies_;
+  }
   const ContactList& contacts() const { return contacts_; }
   bool has_tracer() const { return has_tracer_; }
   long step_count() const { return step_; }
@@ -131,7 +146,8 @@ class Simulation {
   // Per body, its pair forces by ascending partner id, then walls and torque.
   template <bool Friction, bool Walls> void gather_forces();
   template <bool PlateFriction> void half_kick();
-  template <bool PlateFriction> bool kick_drift();
+  template <bool PlateFriction, bool FinishPendingKick> bool kick_drift();
+  void require_complete(const char* what) const;
 
   Model model_;
   Bodies bodies_;
@@ -158,6 +174,7 @@ class Simulation {
   std::vector<std::vector<std::uint32_t>> changed_pairs_, changed_walls_;
   bool list_changes_ = false, in_step_lists_ = false;  // asked for; filled by the last step
   bool failed_step_ = false;  // a step threw part-way (its list rebuild failed)
+  bool kick_pending_ = false;  // the last step left its second half-kick (StepEnd)
   std::vector<std::uint8_t> rebuild_votes_;  // per thread: a body of its share needs a rebuild
   double tracer_contact_x_ = 0.0, tracer_contact_y_ = 0.0;
 };

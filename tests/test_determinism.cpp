@@ -7,6 +7,7 @@
 #include <cmath>
 #include <cstdio>
 #include <map>
+#include <stdexcept>
 #include <string>
 
 #include "engine/simulation.hpp"
@@ -298,4 +299,96 @@ TEST(Determinism, ListedWallContactChangesMatchTheScan) {
   }
   EXPECT_GT(wall_changes, 300) << "grains must hit and leave both walls";
   EXPECT_EQ(scan.state_digest(), listed.state_digest());
+}
+
+// A step that leaves its second half-kick pending (StepEnd::kick_pending) has the next step
+// do it in the same pass as its first: the same operations, so the same bits as complete
+// steps. Compared in every CI scene (walls, plate friction, periodic y), on one and two
+// threads, with an irregular pattern of complete and pending steps: the digest at every
+// complete step and the contact changes at every step, pending ones included.
+TEST(Determinism, PendingSecondHalfKickIsBitwiseTheCompleteStep) {
+  for (const CiScene& scene : ci_scenes()) {
+    Scenario s;
+    for (const auto& o : kCommon) s.apply_override(o);
+    for (const auto& o : scene.overrides) s.apply_override(o);
+    const SceneSetup setup = build_scene(s, "");
+    for (int threads : {1, 2}) {
+      Simulation complete(s.model(), setup.bodies, setup.has_tracer, 1);
+      Simulation pending(s.model(), setup.bodies, setup.has_tracer, threads);
+      pending.list_contact_changes(true);
+      std::vector<ContactChange> a, b;
+      long compared = 0, changes = 0;
+      for (int k = 1; k <= 1200; ++k) {
+        // Runs of 1 to 13 pending steps between complete ones.
+        const bool finish = (k * 7) % 13 == 0 || k == 1200;
+        complete.step();
+        pending.step(finish ? StepEnd::complete : StepEnd::kick_pending);
+        ASSERT_EQ(pending.kick_pending(), !finish);
+        complete.contact_changes(a);
+        pending.contact_changes(b);
+        ASSERT_EQ(a.size(), b.size()) << scene.name << ": step " << k;
+        for (std::size_t e = 0; e < a.size(); ++e) {
+          ASSERT_EQ(a[e].first, b[e].first);
+          ASSERT_EQ(a[e].second, b[e].second);
+          ASSERT_EQ(a[e].begin, b[e].begin);
+        }
+        changes += a.size();
+        if (finish) {
+          ASSERT_EQ(complete.state_digest(), pending.state_digest()) << scene.name << ": step " << k << ", threads " << threads;
+          const ForceBalance fa = complete.force_balance(), fb = pending.force_balance();
+          ASSERT_EQ(fa.plate_x, fb.plate_x);
+          ASSERT_EQ(fa.wall_x, fb.wall_x);
+          double ax, ay, bx, by;
+          complete.grain_mean_velocity(ax, ay);
+          pending.grain_mean_velocity(bx, by);
+          ASSERT_EQ(ax, bx);
+          ASSERT_EQ(ay, by);
+          ++compared;
+        }
+      }
+      EXPECT_GT(compared, 80);
+      EXPECT_GT(changes, 10) << scene.name << ": the scene must make and break contacts";
+      // complete_kick() finishes a pending step exactly as a complete step would have.
+      complete.step();
+      pending.step(StepEnd::kick_pending);
+      pending.complete_kick();
+      pending.complete_kick();  // nothing pending: no change
+      EXPECT_EQ(complete.state_digest(), pending.state_digest()) << scene.name;
+    }
+  }
+}
+
+// While a second half-kick is pending the velocities are half a step behind: everything
+// that reads them refuses with a message naming the fix, and what needs only positions
+// and forces still answers.
+TEST(Determinism, PendingKickRefusesVelocityReads) {
+  Scenario s;
+  for (const auto& o : kCommon) s.apply_override(o);
+  const SceneSetup setup = build_scene(s, "");
+  Simulation sim(s.model(), setup.bodies, setup.has_tracer, 2);
+  sim.step(StepEnd::kick_pending);
+  auto refuses = [](auto&& read) {
+    try {
+      read();
+    } catch (const std::logic_error& e) {
+      return std::string(e.what()).find("complete_kick") != std::string::npos;
+    }
+    return false;
+  };
+  double vx, vy;
+  EXPECT_TRUE(refuses([&] { (void)sim.bodies(); }));
+  EXPECT_TRUE(refuses([&] { (void)sim.snapshot(); }));
+  EXPECT_TRUE(refuses([&] { (void)sim.state_digest(); }));
+  EXPECT_TRUE(refuses([&] { (void)sim.kinetic_energy(); }));
+  EXPECT_TRUE(refuses([&] { (void)sim.force_balance(); }));
+  EXPECT_TRUE(refuses([&] { sim.grain_mean_velocity(vx, vy); }));
+  std::vector<ContactChange> changes;
+  std::vector<ChainContact> chain;
+  EXPECT_NO_THROW(sim.contact_changes(changes));
+  EXPECT_NO_THROW(sim.force_chain(chain));
+  EXPECT_NO_THROW((void)sim.largest_overlap());
+  EXPECT_NO_THROW((void)sim.elastic_energy());
+  sim.complete_kick();
+  EXPECT_NO_THROW((void)sim.bodies());
+  EXPECT_NO_THROW((void)sim.state_digest());
 }

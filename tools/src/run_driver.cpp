@@ -144,6 +144,12 @@ class Outputs {
     }
   }
 
+  // Whether observe() after this step reads velocities, the digest or a snapshot (which
+  // need the step's second half-kick done); contact changes and chains do not.
+  bool reads_state_at(long step) const {
+    return step % sample_every_ == 0 || (events_ && step % digest_every_ == 0) || step % checkpoint_every_ == 0;
+  }
+
   // Called after every step (and once for the start state of a fresh run).
   void observe(bool start) {
     const long step = sim_.step_count();
@@ -307,7 +313,11 @@ int drive_run_logged(Simulation& sim, const Scenario& scenario, const RunDirecto
   long window_n = 0;
   const auto loop_start = std::chrono::steady_clock::now();
   while (sim.step_count() < target && !stop_signal) {
-    sim.step();
+    // A step that nothing reads the velocities after leaves its second half-kick to the
+    // next step's pass over the bodies (the same bits, one pass less).
+    const long next = sim.step_count() + 1;
+    const bool read = next % stability_every == 0 || next == target || outputs.reads_state_at(next);
+    sim.step(read ? StepEnd::complete : StepEnd::kick_pending);
     const long step = sim.step_count();
     // Checked before anything is written, so a blown-up state never becomes a checkpoint.
     if (step % stability_every == 0 || step % checkpoint_every == 0 || step == target) {
@@ -327,6 +337,7 @@ int drive_run_logged(Simulation& sim, const Scenario& scenario, const RunDirecto
       }
     }
   }
+  sim.complete_kick();  // a signal may have stopped the loop after a kick_pending step
   const double loop_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - loop_start).count();
   progress.finish();
   std::signal(SIGINT, previous_int);
