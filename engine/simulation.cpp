@@ -232,6 +232,7 @@ EngineState Simulation::snapshot() const {
 
 void Simulation::add_external_force(std::uint32_t body, double fx, double fy) {
   if (body >= bodies_.size()) throw std::out_of_range("external force on a missing body");
+  complete_kick();
   external_.push_back({body, fx, fy});
   bodies_.fx[body] += fx;  // keep the stored force consistent with the new total
   bodies_.fy[body] += fy;
@@ -448,8 +449,9 @@ void Simulation::half_kick() {
 }
 
 // The first half-kick fused with the drift and the Verlet-skin check, in one pass over the
-// bodies, after the last step's second half-kick when that step left it pending (its sums
-// are not kept: nothing reads them before the next complete step renews them). Returns
+// bodies, after the last step's second half-kick when that step left it pending (that
+// kick's plate and momentum sums are not kept: nothing may read them before the next
+// complete step or complete_kick() renews them). Returns
 // true when some body has moved more than half the skin since the last list rebuild (max
 // is exact in any order, so this never depends on threads).
 template <bool PlateFriction, bool FinishPendingKick>
@@ -546,7 +548,7 @@ void Simulation::step(StepEnd end) {
       }
     }
   }
-  kick_pending_ = false;
+  kick_pending_ = false;  // a pending kick was done in kick_drift, before any rebuild could fail
   if (failure) {
     // The bodies have drifted but the list may be half built: no further step, and no
     // contact changes from lists that this step did not fill.

@@ -61,7 +61,9 @@ struct ChainContact {
 // same order, so the same bits as complete steps, with one pass over the bodies less per
 // step. Until then velocities are half a step behind, so everything that reads them
 // (bodies(), energies, momenta, force_balance, snapshot, digest) refuses: call
-// complete_kick() first. Positions, contact changes and force chains may be read.
+// complete_kick() first. A Bodies reference taken earlier is not checked: fetch bodies()
+// again after each step. Contact changes, force chains, overlaps, separations and the
+// elastic energy need no velocities and may be read.
 enum class StepEnd { complete, kick_pending };
 
 class Simulation {
@@ -77,15 +79,17 @@ class Simulation {
   EngineState snapshot() const;
 
   void step(StepEnd end = StepEnd::complete);
-  // `steps` steps, the last one complete.
+  // `steps` steps, and the engine complete at the end.
   void run(long steps) {
     for (long s = 0; s < steps; ++s) step(s + 1 < steps ? StepEnd::kick_pending : StepEnd::complete);
+    complete_kick();
   }
   // Does the second half-kick a kick_pending step left (nothing if none is pending).
   void complete_kick();
   bool kick_pending() const { return kick_pending_; }
 
-  // A constant extra force on one body (the tracer's F_ex is one; tests add loads).
+  // A constant extra force on one body (the tracer's F_ex is one; tests add loads). A
+  // pending second half-kick is done first, with the force it was computed for.
   void add_external_force(std::uint32_t body, double fx, double fy);
   void set_threads(int threads) { threads_ = threads < 1 ? 1 : threads; }
   // The pair loop's implementation (bitwise equal results; automatic picks AVX2 if present).

@@ -319,8 +319,8 @@ TEST(Determinism, PendingSecondHalfKickIsBitwiseTheCompleteStep) {
       std::vector<ContactChange> a, b;
       long compared = 0, changes = 0;
       for (int k = 1; k <= 1200; ++k) {
-        // Runs of 1 to 13 pending steps between complete ones.
-        const bool finish = (k * 7) % 13 == 0 || k == 1200;
+        // Runs of 0 to 9 pending steps between complete ones.
+        const bool finish = k % 13 == 0 || k % 7 == 3 || k % 29 == 1 || k == 1200;
         complete.step();
         pending.step(finish ? StepEnd::complete : StepEnd::kick_pending);
         ASSERT_EQ(pending.kick_pending(), !finish);

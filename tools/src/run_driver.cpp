@@ -312,15 +312,17 @@ int drive_run_logged(Simulation& sim, const Scenario& scenario, const RunDirecto
   double window_v = 0.0, window_f = 0.0;
   long window_n = 0;
   const auto loop_start = std::chrono::steady_clock::now();
+  auto checks_stability = [&](long step) {
+    return step % stability_every == 0 || step % checkpoint_every == 0 || step == target;
+  };
   while (sim.step_count() < target && !stop_signal) {
     // A step that nothing reads the velocities after leaves its second half-kick to the
     // next step's pass over the bodies (the same bits, one pass less).
     const long next = sim.step_count() + 1;
-    const bool read = next % stability_every == 0 || next == target || outputs.reads_state_at(next);
-    sim.step(read ? StepEnd::complete : StepEnd::kick_pending);
+    sim.step(checks_stability(next) || outputs.reads_state_at(next) ? StepEnd::complete : StepEnd::kick_pending);
     const long step = sim.step_count();
     // Checked before anything is written, so a blown-up state never becomes a checkpoint.
-    if (step % stability_every == 0 || step % checkpoint_every == 0 || step == target) {
+    if (checks_stability(step)) {
       const std::string problem = stability_problem(sim, small_diameter, contact_time);
       if (!problem.empty())
         throw RunFailure(problem + ". Stopped without writing this state; the last checkpoint (step " +
