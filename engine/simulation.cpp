@@ -451,9 +451,9 @@ void Simulation::half_kick() {
 // The first half-kick fused with the drift and the Verlet-skin check, in one pass over the
 // bodies, after the last step's second half-kick when that step left it pending (that
 // kick's plate and momentum sums are not kept: nothing may read them before the next
-// complete step or complete_kick() renews them). Returns
-// true when some body has moved more than half the skin since the last list rebuild (max
-// is exact in any order, so this never depends on threads).
+// complete step or complete_kick() renews them). Returns true when some body has moved
+// more than half the skin since the last list rebuild (max is exact in any order, so this
+// never depends on threads).
 template <bool PlateFriction, bool FinishPendingKick>
 bool Simulation::kick_drift() {
   Bodies& b = bodies_;
