@@ -14,6 +14,7 @@
 #include "engine/rng.hpp"
 #include "tools/src/initial_state.hpp"
 #include "tools/src/run_directory.hpp"
+#include "tools/src/statistics.hpp"
 
 namespace dragsim {
 namespace fs = std::filesystem;
@@ -159,14 +160,6 @@ int fit_command(const std::vector<std::string>& dirs, const std::string& out, do
       boot_betap.push_back(bc.beta_prime);
     }
   }
-  auto sd = [](const std::vector<double>& v) {
-    if (v.size() < 2) return static_cast<double>(NAN);
-    double m = 0, s = 0;
-    for (double x : v) m += x;
-    m /= v.size();
-    for (double x : v) s += (x - m) * (x - m);
-    return std::sqrt(s / (v.size() - 1));
-  };
   auto num = [](double v) { return std::isfinite(v) ? nlohmann::ordered_json(v) : nlohmann::ordered_json(nullptr); };
   nlohmann::ordered_json j;
   j["window"] = {{"V_low", v_low}, {"V_high", v_high}};
@@ -174,16 +167,18 @@ int fit_command(const std::vector<std::string>& dirs, const std::string& out, do
   std::ostringstream csv;
   csv << std::setprecision(10) << "phi,points,F0,F0_err,alpha,alpha_err,ok\n";
   for (std::size_t k = 0; k < fits.size(); ++k) {
+    const double f0_err = sample_standard_deviation(boot_f0[k]), alpha_err = sample_standard_deviation(boot_alpha[k]);
     j["densities"].push_back({{"phi", fits[k].phi}, {"points", fits[k].points}, {"F0", num(fits[k].yield_force)},
-                              {"F0_err", num(sd(boot_f0[k]))}, {"alpha", num(fits[k].alpha)},
-                              {"alpha_err", num(sd(boot_alpha[k]))}, {"ok", fits[k].ok}});
-    csv << fits[k].phi << "," << fits[k].points << "," << fits[k].yield_force << "," << sd(boot_f0[k]) << ","
-        << fits[k].alpha << "," << sd(boot_alpha[k]) << "," << fits[k].ok << "\n";
+                              {"F0_err", num(f0_err)}, {"alpha", num(fits[k].alpha)},
+                              {"alpha_err", num(alpha_err)}, {"ok", fits[k].ok}});
+    csv << fits[k].phi << "," << fits[k].points << "," << fits[k].yield_force << "," << f0_err << ","
+        << fits[k].alpha << "," << alpha_err << "," << fits[k].ok << "\n";
   }
+  const auto sd = [&](const std::vector<double>& v) { return num(sample_standard_deviation(v)); };
   if (critical.ok)
-    j["critical"] = {{"phi_c", critical.phi_c}, {"phi_c_err", num(sd(boot_phic))}, {"beta", critical.beta},
-                     {"beta_err", num(sd(boot_beta))}, {"beta_prime", critical.beta_prime},
-                     {"beta_prime_err", num(sd(boot_betap))}, {"C_alpha", critical.c_alpha},
+    j["critical"] = {{"phi_c", critical.phi_c}, {"phi_c_err", sd(boot_phic)}, {"beta", critical.beta},
+                     {"beta_err", sd(boot_beta)}, {"beta_prime", critical.beta_prime},
+                     {"beta_prime_err", sd(boot_betap)}, {"C_alpha", critical.c_alpha},
                      {"C_F0", critical.c_yield},
                      {"model", "alpha = C_alpha (phi_c - phi)^-beta, F0 = C_F0 (phi_c - phi)^-beta', joint, one phi_c"}};
   else

@@ -64,4 +64,13 @@ BlockMean block_average(const std::vector<double>& series, std::size_t begin, st
   return r;
 }
 
+double sample_standard_deviation(const std::vector<double>& values) {
+  if (values.size() < 2) return NAN;
+  double mean = 0.0, sum_squares = 0.0;
+  for (double x : values) mean += x;
+  mean /= values.size();
+  for (double x : values) sum_squares += (x - mean) * (x - mean);
+  return std::sqrt(sum_squares / (values.size() - 1));
+}
+
 }  // namespace dragsim

@@ -11,6 +11,10 @@ namespace dragsim {
 // searched over the first half only. Returns the first steady sample index.
 std::size_t mser5_truncation(const std::vector<double>& series);
 
+// The sample standard deviation (n - 1 in the denominator) of independent values, such as
+// bootstrap replicas; NaN for fewer than two.
+double sample_standard_deviation(const std::vector<double>& values);
+
 struct BlockMean {
   double mean = 0.0;
   double stderr_ = 0.0;  // NaN when there are too few samples for blocks

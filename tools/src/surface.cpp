@@ -19,6 +19,7 @@
 #include "tools/src/run_command.hpp"
 #include "tools/src/run_directory.hpp"
 #include "tools/src/separation.hpp"
+#include "tools/src/statistics.hpp"
 
 namespace dragsim {
 namespace fs = std::filesystem;
@@ -141,11 +142,7 @@ int surface_command(const std::vector<std::string>& dirs, const SurfaceOptions& 
     const Means mr = means(resampled, tracer_radius);
     angles.push_back(fit_separation_angle(mr.theta, mr.ut, mr.count).theta0);
   }
-  double mean = 0.0, var = 0.0;
-  for (double t : angles) mean += t;
-  if (!angles.empty()) mean /= angles.size();
-  for (double t : angles) var += (t - mean) * (t - mean);
-  const double theta0_err = angles.size() > 1 ? std::sqrt(var / (angles.size() - 1)) : NAN;
+  const double theta0_err = sample_standard_deviation(angles);
 
   const fs::path stem = o.out.empty() ? fs::path(dirs[0]) / "surface" /
                                             ("surface_" + std::to_string(o.from) + "_" + std::to_string(o.to))
