@@ -74,3 +74,46 @@ TEST(Sweep, MoreStepsExtendFinishedPointsBitwise) {
   EXPECT_EQ(slurp(root / "grow/phi0.76_F0.5_mu0.2_seed1/tracer.csv"), slurp(root / "long/phi0.76_F0.5_mu0.2_seed1/tracer.csv"));
   fs::remove_all(root);
 }
+
+// Slurm array tasks (`--task point:K`) take the same decision a local sweep takes for each
+// point: a finished point is left alone, one the manifest now wants longer is extended, and
+// one stopped part-way (preempted: no summary, its last checkpoints lost) is resumed, not
+// branched again. Each ends with the table of a local sweep run that long at once.
+TEST(Sweep, ArrayTasksExtendAndResumeLikeTheLocalSweep) {
+  const fs::path root = fs::temp_directory_path() / ("dragsim_sweep_task_" + std::to_string(getpid()));
+  fs::remove_all(root);
+  fs::create_directories(root);
+  const std::string demo = std::string(DRAGSIM_SOURCE_DIR) + "/scenarios/demo.toml";
+  auto manifest = [&](const std::string& name, const std::string& out, int steps) {
+    std::ofstream(root / name) << "[sweep]\nscenario = \"" << demo << "\"\nout = \"" << out
+                               << "\"\nphi = [0.76]\nforce = [0.5]\nseed = [1]\nsteps = " << steps
+                               << "\nset = [\"box.lx=40\", \"box.ly=30\", \"tracer.diameter=6\", "
+                                  "\"output.checkpoint_every=500\"]\n";
+    return (root / name).string();
+  };
+  const std::string bin = DRAGSIM_BINARY;
+  ASSERT_EQ(sh(bin + " sweep " + manifest("local.toml", "local", 2000) + " --workers 1"), 0);
+  const std::string short_manifest = manifest("tasks.toml", "tasks", 1000);
+  ASSERT_EQ(sh(bin + " sweep " + short_manifest + " --task packing:0"), 0);
+  ASSERT_EQ(sh(bin + " sweep " + short_manifest + " --task point:0"), 0);
+  const fs::path point = root / "tasks/phi0.76_F0.5_seed1";
+  const std::string at_1000 = slurp(point / "summary.json");
+  ASSERT_EQ(sh(bin + " sweep " + short_manifest + " --task point:0"), 0);
+  EXPECT_EQ(slurp(point / "summary.json"), at_1000) << "a finished point must be left as it is";
+  const std::string long_manifest = manifest("tasks.toml", "tasks", 2000);
+  ASSERT_EQ(sh(bin + " sweep " + long_manifest + " --task point:0"), 0);
+  ASSERT_EQ(sh(bin + " collect " + long_manifest), 0);
+  const std::string local_table = slurp(root / "local/results.csv");
+  EXPECT_EQ(slurp(root / "tasks/results.csv"), local_table) << "an extended task must equal the longer run";
+  // Preempted: no summary and the last two checkpoints gone; the task resumes from step 1000.
+  fs::remove(point / "summary.json");
+  fs::remove(point / "checkpoints/step_000000002000.h5");
+  fs::remove(point / "checkpoints/step_000000001500.h5");
+  std::ofstream(point / "kept_by_resume") << "a branch (--force) would remove this file\n";
+  ASSERT_EQ(sh(bin + " sweep " + long_manifest + " --task point:0"), 0);
+  EXPECT_TRUE(fs::exists(point / "kept_by_resume")) << "the preempted point must be resumed, not branched again";
+  ASSERT_EQ(sh(bin + " collect " + long_manifest), 0);
+  EXPECT_EQ(slurp(root / "tasks/results.csv"), local_table) << "a resumed task must equal the unbroken run";
+  EXPECT_EQ(slurp(point / "tracer.csv"), slurp(root / "local/phi0.76_F0.5_seed1/tracer.csv"));
+  fs::remove_all(root);
+}

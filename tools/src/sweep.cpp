@@ -162,6 +162,20 @@ long finished_steps(const fs::path& dir) {
   }
 }
 
+// What a point's directory needs now, for the manifest's steps: nothing (empty: it finished
+// there or beyond), an extension of its finished run from the last checkpoint (bitwise the
+// longer run, at the cost of the difference; resume's --steps is an absolute step, and points
+// branch from step 0 of their packing, so it equals the manifest's steps), a resume of a run
+// that stopped part-way (killed or preempted), or `start`, its branch from the packing.
+std::vector<std::string> point_job_now(const Manifest& m, const std::string& self, const fs::path& dir,
+                                       std::vector<std::string> start) {
+  const long finished = finished_steps(dir);
+  if (finished >= m.steps) return {};
+  if (finished >= 0) return {self, "resume", dir.string(), "--quiet", "--steps", std::to_string(m.steps)};
+  if (fs::exists(dir / "run.json") && fs::exists(dir / "checkpoints")) return {self, "resume", dir.string(), "--quiet"};
+  return start;
+}
+
 // Every job of the sweep, in a fixed order. With `pending_only`, finished work is left out
 // (what a local run or a resume needs); without it, the full list (what array tasks index).
 Plan plan(const Manifest& m, const std::string& self, bool pending_only) {
@@ -191,23 +205,14 @@ Plan plan(const Manifest& m, const std::string& self, bool pending_only) {
                                    "_seed" + std::to_string(seed);
           const fs::path dir = m.out / name;
           p.points.push_back({phi, force, mu, seed, dir, name});
-          // A finished point is done, unless the manifest now asks for more steps: then it is
-          // extended from its last checkpoint (bitwise the longer run, at the cost of the
-          // difference; resume's --steps is an absolute step, and points branch from step 0
-          // of their packing, so it equals the manifest's steps). A point that already ran
-          // longer than asked is kept as it is. A point that stopped is resumed.
-          const long finished = finished_steps(dir);
-          if (pending_only && finished >= m.steps) continue;
-          std::vector<std::string> job;
-          if (pending_only && finished >= 0) {
-            job = {self, "resume", dir.string(), "--quiet", "--steps", std::to_string(m.steps)};
-          } else if (pending_only && fs::exists(dir / "run.json") && fs::exists(dir / "checkpoints")) {
-            job = {self, "resume", dir.string(), "--quiet"};
-          } else {
-            job = {self, "branch", (packing_dir(phi, seed) / "checkpoints/step_000000000000.h5").string(), "--out",
-                   dir.string(), "--force", "--quiet", "--steps", std::to_string(m.steps), "--set",
-                   "tracer.force=" + tag(force)};
-            if (!std::isnan(mu)) job.insert(job.end(), {"--set", "grains.mu_s=" + tag(mu)});
+          std::vector<std::string> job = {self, "branch",
+                                          (packing_dir(phi, seed) / "checkpoints/step_000000000000.h5").string(),
+                                          "--out", dir.string(), "--force", "--quiet", "--steps",
+                                          std::to_string(m.steps), "--set", "tracer.force=" + tag(force)};
+          if (!std::isnan(mu)) job.insert(job.end(), {"--set", "grains.mu_s=" + tag(mu)});
+          if (pending_only) {
+            job = point_job_now(m, self, dir, std::move(job));
+            if (job.empty()) continue;  // finished (a point that ran longer than asked is kept)
           }
           p.point_jobs.push_back(job);
           p.point_names.push_back(name);
@@ -272,13 +277,8 @@ int sweep_command(const SweepOptions& o) {
                        ") or point:K (K < " + std::to_string(p.point_jobs.size()) + ")");
     std::vector<std::string> job = jobs[k];
     if (kind == "point") {  // done, extended, resumed or started, as a local sweep does
-      const fs::path dir = p.points[static_cast<std::size_t>(k)].dir;
-      const long finished = finished_steps(dir);
-      if (finished >= m.steps) return 0;
-      if (finished >= 0)
-        job = {self, "resume", dir.string(), "--quiet", "--steps", std::to_string(m.steps)};
-      else if (fs::exists(dir / "run.json") && fs::exists(dir / "checkpoints"))
-        job = {self, "resume", dir.string(), "--quiet"};  // a task stopped part-way (preempted)
+      job = point_job_now(m, self, p.points[static_cast<std::size_t>(k)].dir, std::move(job));
+      if (job.empty()) return 0;
     }
     return run_program(job) == 0 ? 0 : 1;
   }
