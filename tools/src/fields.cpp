@@ -47,64 +47,64 @@ int fields_command(const std::vector<std::string>& dirs, const FieldOptions& o) 
   long samples = 0;
   double tracer_diameter = 0.0, v_tracer = 0.0;
   std::vector<std::string> sources;
-  // The ensemble: every run (seed) adds its samples to the same bins.
-  for (const std::string& dir : dirs) {
-  // Forces must come from a real step, so the replay starts strictly before the window.
-  ReplayedState r = replay_to(dir, std::max(o.from, 1L), o.threads, true);
-  Simulation& sim = r.sim;
-  sources.push_back(r.from_path);
-  if (!sim.has_tracer()) throw InputError(dir + " has no tracer: fields are taken in the tracer's frame");
-  std::vector<ChainContact> chain;
   auto bin_of = [&](double x, double y) -> long {
     const int ix = static_cast<int>(std::floor((x + o.half_width) / o.bin));
     const int iy = static_cast<int>(std::floor((y + o.half_width) / o.bin));
     return (ix < 0 || iy < 0 || ix >= side || iy >= side) ? -1L : static_cast<long>(iy) * side + ix;
   };
-  auto relative = [&](std::size_t i, double& x, double& y) { sim.separation(i, 0, x, y); };
-  for (long step = sim.step_count(); step <= o.to; ++step) {
-    if (step > sim.step_count()) sim.step();
-    if (step < o.from || (step - o.from) % o.every != 0) continue;
-    ++samples;
-    const Bodies& b = sim.bodies();
-    const double vtx = b.vx[0], vty = b.vy[0];
-    for (std::size_t i = 1; i < b.size(); ++i) {
-      double x, y;
-      relative(i, x, y);
-      const long k = bin_of(x, y);
-      if (k < 0) continue;
-      const double vx = b.vx[i] - vtx, vy = b.vy[i] - vty, mass = b.mass[i];
-      acc.count[k] += 1.0;
-      acc.mass[k] += mass;
-      acc.area[k] += M_PI * b.radius[i] * b.radius[i];
-      acc.px[k] += mass * vx;
-      acc.py[k] += mass * vy;
-      acc.mvxx[k] += mass * vx * vx;
-      acc.mvyy[k] += mass * vy * vy;
-      acc.mvxy[k] += mass * vx * vy;
-    }
-    sim.force_chain(chain);
-    for (const ChainContact& c : chain) {
-      if (c.first == 0 || c.second == 0) continue;  // the tracer's own contacts: surface, not bulk
-      double dx, dy;
-      sim.separation(c.first, c.second, dx, dy);
-      const double r = std::sqrt(dx * dx + dy * dy);
-      const double nx = dx / r, ny = dy / r, tx = -ny, ty = nx;
-      const double fx = c.normal_force * nx + c.tangential_force * tx;  // on first, from second
-      const double fy = c.normal_force * ny + c.tangential_force * ty;
-      for (std::uint32_t body : {c.first, c.second}) {
+  // The ensemble: every run (seed) adds its samples to the same bins.
+  for (const std::string& dir : dirs) {
+    // Forces must come from a real step, so the replay starts strictly before the window.
+    ReplayedState r = replay_to(dir, std::max(o.from, 1L), o.threads, true);
+    Simulation& sim = r.sim;
+    sources.push_back(r.from_path);
+    if (!sim.has_tracer()) throw InputError(dir + " has no tracer: fields are taken in the tracer's frame");
+    std::vector<ChainContact> chain;
+    auto relative = [&](std::size_t i, double& x, double& y) { sim.separation(i, 0, x, y); };
+    for (long step = sim.step_count(); step <= o.to; ++step) {
+      if (step > sim.step_count()) sim.step();
+      if (step < o.from || (step - o.from) % o.every != 0) continue;
+      ++samples;
+      const Bodies& b = sim.bodies();
+      const double vtx = b.vx[0], vty = b.vy[0];
+      for (std::size_t i = 1; i < b.size(); ++i) {
         double x, y;
-        relative(body, x, y);
+        relative(i, x, y);
         const long k = bin_of(x, y);
         if (k < 0) continue;
-        acc.cxx[k] += 0.5 * dx * fx;
-        acc.cxy[k] += 0.5 * dx * fy;
-        acc.cyx[k] += 0.5 * dy * fx;
-        acc.cyy[k] += 0.5 * dy * fy;
+        const double vx = b.vx[i] - vtx, vy = b.vy[i] - vty, mass = b.mass[i];
+        acc.count[k] += 1.0;
+        acc.mass[k] += mass;
+        acc.area[k] += M_PI * b.radius[i] * b.radius[i];
+        acc.px[k] += mass * vx;
+        acc.py[k] += mass * vy;
+        acc.mvxx[k] += mass * vx * vx;
+        acc.mvyy[k] += mass * vy * vy;
+        acc.mvxy[k] += mass * vx * vy;
+      }
+      sim.force_chain(chain);
+      for (const ChainContact& c : chain) {
+        if (c.first == 0 || c.second == 0) continue;  // the tracer's own contacts: surface, not bulk
+        double dx, dy;
+        sim.separation(c.first, c.second, dx, dy);
+        const double r = std::sqrt(dx * dx + dy * dy);
+        const double nx = dx / r, ny = dy / r, tx = -ny, ty = nx;
+        const double fx = c.normal_force * nx + c.tangential_force * tx;  // on first, from second
+        const double fy = c.normal_force * ny + c.tangential_force * ty;
+        for (std::uint32_t body : {c.first, c.second}) {
+          double x, y;
+          relative(body, x, y);
+          const long k = bin_of(x, y);
+          if (k < 0) continue;
+          acc.cxx[k] += 0.5 * dx * fx;
+          acc.cxy[k] += 0.5 * dx * fy;
+          acc.cyx[k] += 0.5 * dy * fx;
+          acc.cyy[k] += 0.5 * dy * fy;
+        }
       }
     }
-  }
-  tracer_diameter = 2.0 * sim.bodies().radius[0];
-  v_tracer += -sim.bodies().vx[0] / dirs.size();  // the mean tracer speed at the window's end
+    tracer_diameter = 2.0 * sim.bodies().radius[0];
+    v_tracer += -sim.bodies().vx[0] / dirs.size();  // the mean tracer speed at the window's end
   }
   if (samples == 0) throw InputError("fields: no sample in the window");
 
