@@ -1,18 +1,17 @@
 #!/usr/bin/python3
 """Writes REPRODUCTION.md from a finished reduced (or full) set: each number beside the paper's.
 Usage: make_reproduction.py RUNS_DIR FIGURES_DIR OUT.md"""
-import csv
 import glob
 import json
 import os
 import sys
 import numpy as np
+import sweep_results
 
 runs, fig, out = sys.argv[1:4]
 
 def table(name):
-    p = os.path.join(runs, name, "results.csv")
-    return list(csv.DictReader(open(p))) if os.path.exists(p) else []
+    return sweep_results.table(runs, name)
 
 def summary(name, d):
     p = os.path.join(runs, name, d, "summary.json")
@@ -41,12 +40,7 @@ lines = ["# The paper, reproduced (reduced set)", "",
 # Separation angle
 lines += ["## Separation angle (Fig. 3)", "", "| grains | runs | theta0 (deg), mean +- spread | paper |", "|---|---|---|---|"]
 for frictional, label, paper in ((False, "frictionless", "about 80"), (True, "frictional", "about 70")):
-    th = []
-    for j in glob.glob(os.path.join(fig, "surface_*.json")):
-        if ("mu0.2" in j) == frictional:
-            s = json.load(open(j))
-            if s.get("theta0_deg") is not None:
-                th.append(s["theta0_deg"])
+    th = [p[1] for p in sweep_results.surface_angles(fig) if p[3] == frictional]
     if th:
         lines.append(f"| {label} | {len(th)} | {np.mean(th):.1f} +- {np.std(th):.1f} | {paper} |")
 lines.append("")

@@ -6,8 +6,6 @@ Usage: plot_drag_law.py RUNS_DIR FIGURES_DIR
   Fig. 6: F_drag against V^2 per density (mu = 1e-3) with the fits, and alpha, F0 against
           phi_c - phi with the fitted power laws;
   theta0 against V from the surface analyses."""
-import csv
-import glob
 import json
 import os
 import sys
@@ -15,12 +13,12 @@ import numpy as np
 import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
+import sweep_results
 
 runs, fig = sys.argv[1], sys.argv[2]
 
 def table(name):
-    path = os.path.join(runs, name, "results.csv")
-    return list(csv.DictReader(open(path))) if os.path.exists(path) else []
+    return sweep_results.table(runs, name)
 
 # Fig. 4
 rows = table("drag_mu0")
@@ -77,11 +75,7 @@ f.tight_layout()
 f.savefig(os.path.join(fig, "fig6_yield.png"), dpi=110)
 
 # theta0 against V
-pts = []
-for j in glob.glob(os.path.join(fig, "surface_*.json")):
-    s = json.load(open(j))
-    if s.get("theta0_deg") is not None:
-        pts.append((s["tracer_speed_mean"], s["theta0_deg"], s.get("theta0_stderr_deg") or 0.0, "mu0.2" in j))
+pts = sweep_results.surface_angles(fig)
 f, ax = plt.subplots(figsize=(6, 4.5))
 for frictional, marker, label in ((False, "o", "frictionless"), (True, "s", "frictional")):
     sel = [p for p in pts if p[3] == frictional]
