@@ -4,6 +4,7 @@
 // update the golden values here, visibly, in review.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <map>
@@ -27,10 +28,32 @@ struct CiScene {
 // Small scenes of the kind CI can afford: ~800 grains, a D = 6 tracer, 3000 steps.
 const std::vector<std::string> kCommon = {"box.lx=40", "box.ly=30", "tracer.diameter=6", "tracer.force=0.5"};
 
-std::uint64_t run_scene(const std::vector<std::string>& overrides, int threads, long steps = 3000) {
+// The small CI scene with these settings on top.
+Scenario ci_scenario(const std::vector<std::string>& overrides = {}) {
   Scenario s;
   for (const auto& o : kCommon) s.apply_override(o);
   for (const auto& o : overrides) s.apply_override(o);
+  return s;
+}
+
+// Two engines' contact changes of one step, record by record.
+::testing::AssertionResult same_changes(const std::vector<ContactChange>& a, const std::vector<ContactChange>& b) {
+  if (a.size() != b.size())
+    return ::testing::AssertionFailure() << a.size() << " against " << b.size() << " contact changes";
+  for (std::size_t e = 0; e < a.size(); ++e)
+    if (a[e].first != b[e].first || a[e].second != b[e].second || a[e].begin != b[e].begin)
+      return ::testing::AssertionFailure() << "contact change " << e << " differs: (" << a[e].first << ", " << a[e].second
+                                           << ", " << a[e].begin << ") against (" << b[e].first << ", " << b[e].second
+                                           << ", " << b[e].begin << ")";
+  return ::testing::AssertionSuccess();
+}
+
+long wall_changes_in(const std::vector<ContactChange>& changes) {
+  return std::count_if(changes.begin(), changes.end(), [](const ContactChange& c) { return c.second >= kBottomWall; });
+}
+
+std::uint64_t run_scene(const std::vector<std::string>& overrides, int threads, long steps = 3000) {
+  const Scenario s = ci_scenario(overrides);
   // The packing depends on the geometry only; build it once per scene and reuse it.
   static std::map<std::string, SceneSetup> packings;
   const std::string key = s.text("box.y_boundary");
@@ -109,11 +132,8 @@ std::uint64_t split_run(const Scenario& s, const SceneSetup& setup, long split, 
 // a contact-break step.
 TEST(Determinism, SnapshotRestoreSplitRunIsBitwiseTheUnbrokenRun) {
   for (const char* friction : {"grains.mu_s=0.2", "grains.mu_s=0"}) {
-    Scenario s;
-    for (const auto& o : kCommon) s.apply_override(o);
-    s.apply_override(friction);
-    s.apply_override("plate.mu=1e-3");
-    s.apply_override("run.skin=0.1");  // frequent rebuilds, so one falls inside the run
+    // Frequent rebuilds (skin 0.1), so one falls inside the run.
+    const Scenario s = ci_scenario({friction, "plate.mu=1e-3", "run.skin=0.1"});
     const SceneSetup setup = build_scene(s, "");
     const long total = 3000;
     Simulation reference(s.model(), setup.bodies, setup.has_tracer, 1);
@@ -145,8 +165,7 @@ TEST(Determinism, SnapshotRestoreSplitRunIsBitwiseTheUnbrokenRun) {
 // The contact changes a restored engine reports (the event stream's contact begin/end) are
 // the unbroken run's, step by step, walls included.
 TEST(Determinism, RestoredEngineReportsTheSameContactChanges) {
-  Scenario s;
-  for (const auto& o : kCommon) s.apply_override(o);
+  const Scenario s = ci_scenario();
   const SceneSetup setup = build_scene(s, "");
   Simulation reference(s.model(), setup.bodies, setup.has_tracer, 1);
   reference.run(400);
@@ -164,17 +183,9 @@ TEST(Determinism, RestoredEngineReportsTheSameContactChanges) {
     reference.contact_changes(a);
     restored.contact_changes(b);
     listed.contact_changes(c);
-    ASSERT_EQ(a.size(), b.size()) << "step " << reference.step_count();
-    ASSERT_EQ(a.size(), c.size()) << "step " << reference.step_count();
-    for (std::size_t e = 0; e < a.size(); ++e) {
-      ASSERT_EQ(a[e].first, b[e].first);
-      ASSERT_EQ(a[e].second, b[e].second);
-      ASSERT_EQ(a[e].begin, b[e].begin);
-      ASSERT_EQ(a[e].first, c[e].first);
-      ASSERT_EQ(a[e].second, c[e].second);
-      ASSERT_EQ(a[e].begin, c[e].begin);
-      wall_changes += a[e].second >= kBottomWall;
-    }
+    ASSERT_TRUE(same_changes(a, b)) << "restored, step " << reference.step_count();
+    ASSERT_TRUE(same_changes(a, c)) << "listed, step " << reference.step_count();
+    wall_changes += wall_changes_in(a);
     changes += a.size();
   }
 
@@ -192,9 +203,7 @@ TEST(Determinism, VectorPairLoopIsBitwiseTheScalarLoop) {
   for (const CiScene& scene : ci_scenes()) scenes.push_back({scene.name, scene.overrides});
   scenes.push_back({"clipped normal force", {"contact.clip_normal=true"}});
   for (const auto& [name, overrides] : scenes) {
-    Scenario s;
-    for (const auto& o : kCommon) s.apply_override(o);
-    for (const auto& o : overrides) s.apply_override(o);
+    const Scenario s = ci_scenario(overrides);
     const SceneSetup setup = build_scene(s, "");
     Simulation scalar(s.model(), setup.bodies, setup.has_tracer, 1);
     Simulation vector(s.model(), setup.bodies, setup.has_tracer, 2);
@@ -209,7 +218,7 @@ TEST(Determinism, VectorPairLoopIsBitwiseTheScalarLoop) {
       vector.step();
       scalar.contact_changes(a);
       vector.contact_changes(b);
-      ASSERT_EQ(a.size(), b.size()) << name << ", step " << k;
+      ASSERT_TRUE(same_changes(a, b)) << name << ", step " << k;
       changes += a.size();
       if (k % 100 == 0) {
         ASSERT_EQ(scalar.state_digest(), vector.state_digest()) << name << ", step " << k;
@@ -289,13 +298,8 @@ TEST(Determinism, ListedWallContactChangesMatchTheScan) {
     listed.step();
     scan.contact_changes(a);
     listed.contact_changes(c);
-    ASSERT_EQ(a.size(), c.size()) << "step " << k;
-    for (std::size_t e = 0; e < a.size(); ++e) {
-      ASSERT_EQ(a[e].first, c[e].first);
-      ASSERT_EQ(a[e].second, c[e].second);
-      ASSERT_EQ(a[e].begin, c[e].begin);
-      wall_changes += a[e].second >= kBottomWall;
-    }
+    ASSERT_TRUE(same_changes(a, c)) << "step " << k;
+    wall_changes += wall_changes_in(a);
   }
   EXPECT_GT(wall_changes, 300) << "grains must hit and leave both walls";
   EXPECT_EQ(scan.state_digest(), listed.state_digest());
@@ -308,9 +312,7 @@ TEST(Determinism, ListedWallContactChangesMatchTheScan) {
 // complete step and the contact changes at every step, pending ones included.
 TEST(Determinism, PendingSecondHalfKickIsBitwiseTheCompleteStep) {
   for (const CiScene& scene : ci_scenes()) {
-    Scenario s;
-    for (const auto& o : kCommon) s.apply_override(o);
-    for (const auto& o : scene.overrides) s.apply_override(o);
+    const Scenario s = ci_scenario(scene.overrides);
     const SceneSetup setup = build_scene(s, "");
     for (int threads : {1, 2}) {
       Simulation complete(s.model(), setup.bodies, setup.has_tracer, 1);
@@ -326,12 +328,7 @@ TEST(Determinism, PendingSecondHalfKickIsBitwiseTheCompleteStep) {
         ASSERT_EQ(pending.kick_pending(), !finish);
         complete.contact_changes(a);
         pending.contact_changes(b);
-        ASSERT_EQ(a.size(), b.size()) << scene.name << ": step " << k;
-        for (std::size_t e = 0; e < a.size(); ++e) {
-          ASSERT_EQ(a[e].first, b[e].first);
-          ASSERT_EQ(a[e].second, b[e].second);
-          ASSERT_EQ(a[e].begin, b[e].begin);
-        }
+        ASSERT_TRUE(same_changes(a, b)) << scene.name << ": step " << k;
         changes += a.size();
         if (finish) {
           ASSERT_EQ(complete.state_digest(), pending.state_digest()) << scene.name << ": step " << k << ", threads " << threads;
@@ -362,8 +359,7 @@ TEST(Determinism, PendingSecondHalfKickIsBitwiseTheCompleteStep) {
 // that reads them refuses with a message naming the fix, and what needs only positions
 // and forces still answers.
 TEST(Determinism, PendingKickRefusesVelocityReads) {
-  Scenario s;
-  for (const auto& o : kCommon) s.apply_override(o);
+  const Scenario s = ci_scenario();
   const SceneSetup setup = build_scene(s, "");
   Simulation sim(s.model(), setup.bodies, setup.has_tracer, 2);
   sim.step(StepEnd::kick_pending);
