@@ -25,17 +25,6 @@ namespace {
 // The calling thread's index in its team (0 outside a parallel region).
 std::size_t thread_index() { return static_cast<std::size_t>(omp_get_thread_num()); }
 
-// The calling thread's share of the bodies [0, n): contiguous, and the same in every phase
-// of a step, so that each thread's bodies, their pairs and their buffers stay in its own
-// core's cache. Moving cache lines between the cores costs more here than the work does.
-// Shares are whole blocks of kSumBlock bodies, so the per-block sums below never span two
-// threads and come out the same for any thread count.
-constexpr long kSumBlock = 64;
-struct Share {
-  long begin, end;
-};
-long sum_blocks(long n) { return (n + kSumBlock - 1) / kSumBlock; }
-
 // Contact-change flags (contact_list.hpp, wall_touching_), tested eight at a time.
 constexpr std::uint64_t kPairChanged = 0x0202020202020202ULL, kWallChanged = 0x0c0c0c0c0c0c0c0cULL;
 bool any_flag_set(const std::uint8_t* p, std::uint64_t mask) {
@@ -53,11 +42,6 @@ void for_each_flagged(const std::uint8_t* flags, long begin, long end, std::uint
     for (long q = k; q < std::min(k + 8, end); ++q)
       if (flags[q] & bits) visit(q);
   }
-}
-Share body_share(long n) {
-  const long t = omp_get_thread_num(), threads = omp_get_num_threads();
-  const long blocks = sum_blocks(n);
-  return {std::min(n, kSumBlock * (blocks * t / threads)), std::min(n, kSumBlock * (blocks * (t + 1) / threads))};
 }
 }  // namespace
 
@@ -250,7 +234,7 @@ void Simulation::evaluate_pair_forces() {
                   model_.y_boundary == YBoundary::periodic, model_.clip_normal_force};
   // The pairs whose first body is in this thread's share. Every pair is computed alone,
   // so any split gives the same bits; the barrier lets the gather read all of them.
-  const Share bodies = body_share(static_cast<long>(b.size()));
+  const Share bodies = own_share();
   const std::uint32_t* first = contacts_.first.data();
   const long begin = std::lower_bound(first, first + pairs, static_cast<std::uint32_t>(bodies.begin)) - first;
   const long end = std::lower_bound(first, first + pairs, static_cast<std::uint32_t>(bodies.end)) - first;
@@ -265,7 +249,7 @@ void Simulation::evaluate_pair_forces() {
     for_each_flagged(contacts_.touching.data(), begin, end, kPairChanged,
                      [&](long q) { changed.push_back(static_cast<std::uint32_t>(q)); });
   }
-#pragma omp barrier
+  team_barrier();
 }
 
 namespace {
@@ -309,7 +293,7 @@ void Simulation::evaluate_forces() {
   else if (walls) gather_forces<false, true>();
   else gather_forces<false, false>();
   // The thread that gathered a body adds its constant forces, in the order they were added.
-  const Share share = body_share(static_cast<long>(bodies_.size()));
+  const Share share = own_share();
   if (has_tracer_ && share.begin == 0 && share.end > 0) {
     tracer_contact_x_ = bodies_.fx[0];
     tracer_contact_y_ = bodies_.fy[0];
@@ -325,12 +309,11 @@ template <bool Friction, bool Walls>
 void Simulation::gather_forces() {
   constexpr bool friction = Friction, walls = Walls;
   Bodies& b = bodies_;
-  const long n = static_cast<long>(b.size());
   const std::uint32_t* offsets = contacts_.offsets.data();
   const std::uint32_t* incident = contacts_.incident.data();
   const double ly = model_.box_y;
 
-  const Share share = body_share(n);
+  const Share share = own_share();
   double block_wall = 0.0;
   for (long i = share.begin; i < share.end; ++i) {
     double fx = 0.0, fy = 0.0, ft_sum = 0.0;
@@ -422,12 +405,11 @@ inline double kick_body(Bodies& b, long i, double h, double plate_dv, const Kick
 template <bool PlateFriction>
 void Simulation::half_kick() {
   Bodies& b = bodies_;
-  const long n = static_cast<long>(b.size());
   const double h = 0.5 * model_.dt;
   const double plate_dv = model_.plate_friction * model_.gravity * h;  // mu g h
   const KickFactors* factors = kick_factors_.data();
   const std::uint32_t* kind = kick_class_.data();
-  const Share share = body_share(n);
+  const Share share = own_share();
   const long first_grain = has_tracer_ ? 1 : 0;
   double plate = 0.0, px = 0.0, py = 0.0;
   for (long i = share.begin; i < share.end; ++i) {
@@ -457,7 +439,6 @@ void Simulation::half_kick() {
 template <bool PlateFriction, bool FinishPendingKick>
 bool Simulation::kick_drift() {
   Bodies& b = bodies_;
-  const long n = static_cast<long>(b.size());
   const double h = 0.5 * model_.dt, dt = model_.dt, lx = model_.box_x, ly = model_.box_y;
   const double plate_dv = model_.plate_friction * model_.gravity * h;
   const bool periodic_y = model_.y_boundary == YBoundary::periodic;
@@ -469,7 +450,7 @@ bool Simulation::kick_drift() {
   const std::int32_t* iy0 = contacts_.reference_image_y().data();
   const long first_grain = has_tracer_ ? 1 : 0;
   double worst = 0.0;
-  const Share share = body_share(n);
+  const Share share = own_share();
   for (long i = share.begin; i < share.end; ++i) {
     const KickFactors& f = factors[kind[i]];
     if (FinishPendingKick) kick_body<PlateFriction>(b, i, h, plate_dv, f);
@@ -502,7 +483,7 @@ bool Simulation::kick_drift() {
     moved = moved || dx * dx + dy * dy > tracer_reach * tracer_reach;
   }
   rebuild_votes_[thread_index()] = moved ? 1 : 0;
-#pragma omp barrier
+  team_barrier();
   for (std::uint8_t vote : rebuild_votes_) moved = moved || vote != 0;
   return moved;
 }
@@ -528,10 +509,13 @@ void Simulation::step(StepEnd end) {
   std::exception_ptr failure;  // a throw may not leave a parallel region: carried out instead
 #pragma omp parallel num_threads(threads_)
   {
+    const int thread = omp_get_thread_num();
+    shares_.start(thread);
     bool moved;
     if (plate) moved = finish_kick ? kick_drift<true, true>() : kick_drift<true, false>();
     else moved = finish_kick ? kick_drift<false, true>() : kick_drift<false, false>();
     if (moved) {
+      shares_.stop(thread);  // the rebuild is one thread's: not a measure of its speed
 #pragma omp single
       {
         try {
@@ -540,6 +524,7 @@ void Simulation::step(StepEnd end) {
           failure = std::current_exception();
         }
       }
+      shares_.start(thread);
     }
     if (!failure) {  // the same on every thread: read after the single's barrier
       evaluate_forces();
@@ -547,7 +532,9 @@ void Simulation::step(StepEnd end) {
         if (plate) half_kick<true>(); else half_kick<false>();
       }
     }
+    shares_.stop(thread);
   }
+  shares_.end_step();
   kick_pending_ = false;  // a pending kick was done in kick_drift, before any rebuild could fail
   if (failure) {
     // The bodies have drifted but the list may be half built: no further step, and no
@@ -558,6 +545,25 @@ void Simulation::step(StepEnd end) {
   }
   kick_pending_ = !complete;
   ++step_;
+}
+
+Share Simulation::own_share() const { return shares_.share(omp_get_thread_num(), omp_get_num_threads()); }
+
+void Simulation::team_barrier() {
+  const int thread = omp_get_thread_num();
+  shares_.stop(thread);
+#pragma omp barrier
+  shares_.start(thread);
+}
+
+void Simulation::set_threads(int threads) {
+  threads_ = threads < 1 ? 1 : threads;
+  shares_.reset(static_cast<long>(bodies_.size()), threads_, load_balancing_);
+}
+
+void Simulation::set_load_balancing(bool on) {
+  load_balancing_ = on;
+  shares_.reset(static_cast<long>(bodies_.size()), threads_, load_balancing_);
 }
 
 void Simulation::complete_kick() {

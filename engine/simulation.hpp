@@ -8,6 +8,7 @@
 #include "engine/contact_list.hpp"
 #include "engine/model.hpp"
 #include "engine/pair_forces.hpp"
+#include "engine/thread_shares.hpp"
 
 namespace dragsim {
 
@@ -91,7 +92,15 @@ class Simulation {
   // A constant extra force on one body (the tracer's F_ex is one; tests add loads). A
   // pending second half-kick is done first, with the force it was computed for.
   void add_external_force(std::uint32_t body, double fx, double fy);
-  void set_threads(int threads) { threads_ = threads < 1 ? 1 : threads; }
+  void set_threads(int threads);
+  // Whether the threads' shares follow their speeds (engine/thread_shares.hpp; on by
+  // default). The bits are the same either way.
+  void set_load_balancing(bool on);
+  // Fixes the threads' shares at these cuts, in blocks of kSumBlock bodies (cuts.front() 0,
+  // cuts.back() the block count, one more cut than threads): tests use it to show that the
+  // bits do not depend on the split. Balancing is off until set_load_balancing(true).
+  void fix_thread_shares(const std::vector<long>& cuts) { shares_.fix(cuts); }
+  const std::vector<long>& thread_share_cuts() const { return shares_.cuts(); }
   // The pair loop's implementation (bitwise equal results; automatic picks AVX2 if present).
   void set_pair_kernel(PairKernel kernel) { kernel_ = resolve_pair_kernel(kernel); }
   PairKernel pair_kernel() const { return kernel_; }
@@ -152,11 +161,16 @@ class Simulation {
   template <bool PlateFriction> void half_kick();
   template <bool PlateFriction, bool FinishPendingKick> bool kick_drift();
   void require_complete(const char* what) const;
+  Share own_share() const;  // the calling thread's bodies
+  void team_barrier();      // a barrier, left out of the thread's busy time
+
 
   Model model_;
   Bodies bodies_;
   bool has_tracer_;
   int threads_;
+  ThreadShares shares_;
+  bool load_balancing_ = true;
   PairKernel kernel_ = resolve_pair_kernel(PairKernel::automatic);
   long step_ = 0;
   ContactList contacts_;

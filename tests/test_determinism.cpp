@@ -388,3 +388,40 @@ TEST(Determinism, PendingKickRefusesVelocityReads) {
   EXPECT_NO_THROW((void)sim.bodies());
   EXPECT_NO_THROW((void)sim.state_digest());
 }
+
+// Load balancing moves the threads' cuts while a run goes on (engine/thread_shares.hpp).
+// The bits must not depend on where they lie: here they jump to new places, empty shares
+// and a partial last block included, before every step, against one thread's run.
+TEST(Determinism, MovingThreadSharesNeverChangeTheBits) {
+  std::uint64_t lcg = 12345;
+  auto next = [&lcg](long below) {
+    lcg = lcg * 6364136223846793005ULL + 1442695040888963407ULL;
+    return static_cast<long>((lcg >> 33) % static_cast<std::uint64_t>(below));
+  };
+  for (const CiScene& scene : ci_scenes()) {
+    const Scenario s = ci_scenario(scene.overrides);
+    const SceneSetup setup = build_scene(s, "");
+    const long blocks = sum_blocks(static_cast<long>(setup.bodies.size()));
+    Simulation one(s.model(), setup.bodies, setup.has_tracer, 1);
+    Simulation moving(s.model(), setup.bodies, setup.has_tracer, 3);
+    one.list_contact_changes(true);
+    moving.list_contact_changes(true);
+    std::vector<ContactChange> a, b;
+    for (int k = 1; k <= 600; ++k) {
+      std::vector<long> cuts = {0, next(blocks + 1), next(blocks + 1), blocks};
+      std::sort(cuts.begin(), cuts.end());
+      moving.fix_thread_shares(cuts);
+      const StepEnd end = k % 10 == 0 ? StepEnd::complete : StepEnd::kick_pending;
+      one.step(end);
+      moving.step(end);
+      one.contact_changes(a);
+      moving.contact_changes(b);
+      ASSERT_TRUE(same_changes(a, b)) << scene.name << ": step " << k;
+      if (end == StepEnd::complete) {
+        ASSERT_EQ(one.state_digest(), moving.state_digest()) << scene.name << ": step " << k;
+        ASSERT_EQ(one.force_balance().wall_x, moving.force_balance().wall_x) << scene.name;
+        ASSERT_EQ(one.force_balance().plate_x, moving.force_balance().plate_x) << scene.name;
+      }
+    }
+  }
+}

@@ -1,7 +1,8 @@
 // Step-loop profile of one scene: timing of the bare engine step (no output), the contact
 // list's shape (candidate pairs and touching pairs per body, rebuilds), and the digest, so
 // that a kernel change can be timed and checked for identical bits in one run.
-//   [DRAGSIM_PAIR_KERNEL=scalar] dragsim_step_profile SCENARIO.toml [INITIAL|-] [steps] [threads]
+// DRAGSIM_BALANCE=0 keeps the threads' shares equal (no load balancing).
+//   [DRAGSIM_PAIR_KERNEL=scalar] [DRAGSIM_BALANCE=0] dragsim_step_profile SCENARIO.toml [INITIAL|-] [steps] [threads]
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
@@ -28,6 +29,8 @@ int main(int argc, char** argv) {
   Simulation sim(scenario.model(), std::move(setup.bodies), setup.has_tracer, threads);
   const char* kernel = std::getenv("DRAGSIM_PAIR_KERNEL");  // scalar | avx2 (default: automatic)
   if (kernel && std::string(kernel) == "scalar") sim.set_pair_kernel(PairKernel::scalar);
+  const char* balance = std::getenv("DRAGSIM_BALANCE");
+  if (balance && std::string(balance) == "0") sim.set_load_balancing(false);
   sim.run(100);  // warm caches and the first rebuilds
   const long rebuilds0 = sim.contacts().rebuild_count();
   const auto t0 = std::chrono::steady_clock::now();
@@ -37,6 +40,10 @@ int main(int argc, char** argv) {
   std::printf("kernel %s  bodies %.0f  ns/particle-step %.2f  pairs/body %.2f  touching/body %.2f  rebuilds %ld  digest %016llx\n",
               pair_kernel_name(sim.pair_kernel()), n, 1e9 * s / (steps * n), sim.contacts().size() / n, sim.touching_pairs() / n,
               sim.contacts().rebuild_count() - rebuilds0, static_cast<unsigned long long>(sim.state_digest()));
+  std::printf("thread shares (blocks of %ld bodies):", kSumBlock);
+  for (std::size_t t = 0; t + 1 < sim.thread_share_cuts().size(); ++t)
+    std::printf(" %ld", sim.thread_share_cuts()[t + 1] - sim.thread_share_cuts()[t]);
+  std::printf("\n");
   {
     const auto& c = sim.contacts();
     std::vector<long> gap;
