@@ -55,6 +55,7 @@ Simulation::Simulation(const Model& model, Bodies bodies, bool has_tracer, int t
 // force loop writes a buffer only while its pair touches or as it parts.
 void Simulation::rebuild_contacts() {
   contacts_.rebuild(bodies_, model_, has_tracer_);
+  for (DriftBound& d : drift_bounds_) d.distance = 0.0;  // every body is at its reference
   const std::size_t pairs = contacts_.size();
   pair_fx_.assign(pairs, 0.0);
   pair_fy_.assign(pairs, 0.0);
@@ -444,30 +445,25 @@ bool Simulation::kick_drift() {
   const bool periodic_y = model_.y_boundary == YBoundary::periodic;
   const KickFactors* factors = kick_factors_.data();
   const std::uint32_t* kind = kick_class_.data();
-  const double* x0 = contacts_.reference_x().data();
-  const double* y0 = contacts_.reference_y().data();
-  const std::int32_t* ix0 = contacts_.reference_image_x().data();
-  const std::int32_t* iy0 = contacts_.reference_image_y().data();
   const long first_grain = has_tracer_ ? 1 : 0;
-  double worst = 0.0;
+  double fastest = 0.0;  // the grains' largest v^2 in this drift
   const Share share = own_share();
   for (long i = share.begin; i < share.end; ++i) {
     const KickFactors& f = factors[kind[i]];
     if (FinishPendingKick) kick_body<PlateFriction>(b, i, h, plate_dv, f);
     kick_body<PlateFriction>(b, i, h, plate_dv, f);
-    double x = b.x[i] + dt * b.vx[i];
+    const double vx = b.vx[i], vy = b.vy[i];
+    double x = b.x[i] + dt * vx;
     if (x >= lx) { x -= lx; ++b.image_x[i]; }
     else if (x < 0.0) { x += lx; --b.image_x[i]; }
     b.x[i] = x;
-    double y = b.y[i] + dt * b.vy[i];
+    double y = b.y[i] + dt * vy;
     if (periodic_y) {
       if (y >= ly) { y -= ly; ++b.image_y[i]; }
       else if (y < 0.0) { y += ly; --b.image_y[i]; }
     }
     b.y[i] = y;
-    const double dx = (x - x0[i]) + lx * (b.image_x[i] - ix0[i]);
-    const double dy = (y - y0[i]) + ly * (b.image_y[i] - iy0[i]);
-    if (i >= first_grain) worst = std::max(worst, dx * dx + dy * dy);
+    if (i >= first_grain) fastest = std::max(fastest, vx * vx + vy * vy);
   }
   // Two grains closing by half the skin each could touch; so could the tracer closing by
   // its skin less a grain's half skin. Each thread votes for its own bodies (the tracer's
@@ -475,7 +471,27 @@ bool Simulation::kick_drift() {
   // positions, so no thread may read them once another could be rebuilding. Every thread
   // then counts the same votes and returns the same answer.
   const double half_skin = 0.5 * model_.skin;
-  bool moved = worst > half_skin * half_skin;
+  const double* x0 = contacts_.reference_x().data();
+  const double* y0 = contacts_.reference_y().data();
+  const std::int32_t* ix0 = contacts_.reference_image_x().data();
+  const std::int32_t* iy0 = contacts_.reference_image_y().data();
+  bool moved = false;
+  // The grains' displacements are looked at only when the share's drift bound could have
+  // reached half the skin: the vote is the same as a look at every step, without the
+  // reference positions' 24 bytes per body on most steps. The bound is a 1% margin short
+  // of half the skin, far beyond the rounding of the positions (1e-14 per step).
+  double& bound = drift_bounds_[thread_index()].distance;
+  bound += dt * std::sqrt(fastest);
+  if (!(bound < 0.99 * half_skin)) {
+    double worst = 0.0;
+    for (long i = std::max(share.begin, first_grain); i < share.end; ++i) {
+      const double dx = (b.x[i] - x0[i]) + lx * (b.image_x[i] - ix0[i]);
+      const double dy = (b.y[i] - y0[i]) + ly * (b.image_y[i] - iy0[i]);
+      worst = std::max(worst, dx * dx + dy * dy);
+    }
+    moved = worst > half_skin * half_skin;
+    bound = std::sqrt(worst);  // the largest displacement now: the bound starts again from it
+  }
   if (has_tracer_ && share.begin == 0 && share.end > 0) {
     const double dx = (b.x[0] - x0[0]) + lx * (b.image_x[0] - ix0[0]);
     const double dy = (b.y[0] - y0[0]) + ly * (b.image_y[0] - iy0[0]);
@@ -486,6 +502,10 @@ bool Simulation::kick_drift() {
   team_barrier();
   for (std::uint8_t vote : rebuild_votes_) moved = moved || vote != 0;
   return moved;
+}
+
+void Simulation::forget_drift_bounds() {
+  drift_bounds_.assign(static_cast<std::size_t>(threads_), DriftBound{});
 }
 
 // One parallel region per step: each thread runs every phase on its own share of the
@@ -534,7 +554,7 @@ void Simulation::step(StepEnd end) {
     }
     shares_.stop(thread);
   }
-  shares_.end_step();
+  if (shares_.end_step()) forget_drift_bounds();  // a bound holds for its thread's old share
   kick_pending_ = false;  // a pending kick was done in kick_drift, before any rebuild could fail
   if (failure) {
     // The bodies have drifted but the list may be half built: no further step, and no
@@ -559,11 +579,18 @@ void Simulation::team_barrier() {
 void Simulation::set_threads(int threads) {
   threads_ = threads < 1 ? 1 : threads;
   shares_.reset(static_cast<long>(bodies_.size()), threads_, load_balancing_);
+  forget_drift_bounds();
+}
+
+void Simulation::fix_thread_shares(const std::vector<long>& cuts) {
+  shares_.fix(cuts);
+  forget_drift_bounds();
 }
 
 void Simulation::set_load_balancing(bool on) {
   load_balancing_ = on;
   shares_.reset(static_cast<long>(bodies_.size()), threads_, load_balancing_);
+  forget_drift_bounds();
 }
 
 void Simulation::complete_kick() {

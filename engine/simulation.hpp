@@ -2,6 +2,7 @@
 // not depend on the thread count. Knows nothing about files. See MODEL.md for the physics.
 #pragma once
 #include <cstdint>
+#include <limits>
 #include <vector>
 
 #include "engine/bodies.hpp"
@@ -99,7 +100,7 @@ class Simulation {
   // Fixes the threads' shares at these cuts, in blocks of kSumBlock bodies (cuts.front() 0,
   // cuts.back() the block count, one more cut than threads): tests use it to show that the
   // bits do not depend on the split. Balancing is off until set_load_balancing(true).
-  void fix_thread_shares(const std::vector<long>& cuts) { shares_.fix(cuts); }
+  void fix_thread_shares(const std::vector<long>& cuts);
   const std::vector<long>& thread_share_cuts() const { return shares_.cuts(); }
   // The pair loop's implementation (bitwise equal results; automatic picks AVX2 if present).
   void set_pair_kernel(PairKernel kernel) { kernel_ = resolve_pair_kernel(kernel); }
@@ -163,6 +164,7 @@ class Simulation {
   void require_complete(const char* what) const;
   Share own_share() const;  // the calling thread's bodies
   void team_barrier();      // a barrier, left out of the thread's busy time
+  void forget_drift_bounds();  // the shares changed: each thread looks at its bodies again
 
 
   Model model_;
@@ -194,6 +196,12 @@ class Simulation {
   bool failed_step_ = false;  // a step threw part-way (its list rebuild failed)
   bool kick_pending_ = false;  // the last step left its second half-kick (StepEnd)
   std::vector<std::uint8_t> rebuild_votes_;  // per thread: a body of its share needs a rebuild
+  // Per thread: a bound on how far its share's grains have moved since the list was built
+  // (the sum of dt |v|max over the steps since it last looked); one cache line each.
+  struct alignas(64) DriftBound {
+    double distance = std::numeric_limits<double>::infinity();  // unknown: look
+  };
+  std::vector<DriftBound> drift_bounds_;
   double tracer_contact_x_ = 0.0, tracer_contact_y_ = 0.0;
 };
 

@@ -425,3 +425,47 @@ TEST(Determinism, MovingThreadSharesNeverChangeTheBits) {
     }
   }
 }
+
+// The list is rebuilt exactly at the steps where a grain has moved more than half the
+// skin since the last build, or the tracer more than its reach (engine: kick_drift). The
+// engine looks at the displacements only when a bound on them (dt |v|max summed) could
+// have got there; this checks, step by step and with the engine's own expressions, that
+// it never skips a needed rebuild nor adds one, with the shares moving (which makes each
+// thread look afresh) and with balancing on.
+TEST(Determinism, ListRebuildsExactlyWhenADisplacementPassesHalfTheSkin) {
+  for (const char* boundary : {"box.y_boundary=walls", "box.y_boundary=periodic"}) {
+    const Scenario s = ci_scenario({boundary, "run.skin=0.05", "tracer.force=20"});
+    const SceneSetup setup = build_scene(s, "");
+    const Model& m = s.model();
+    for (bool move_shares : {false, true}) {
+      Simulation sim(m, setup.bodies, setup.has_tracer, 2);
+      const long blocks = sum_blocks(static_cast<long>(setup.bodies.size()));
+      const double half_skin = 0.5 * m.skin, reach = m.tracer_skin() - half_skin;
+      long rebuilds = 0;
+      for (int k = 1; k <= 1500; ++k) {
+        if (move_shares && k % 37 == 0) sim.fix_thread_shares({0, (k * 7) % (blocks + 1), blocks});
+        if (move_shares && k % 37 == 20) sim.set_load_balancing(true);
+        const ContactList& c = sim.contacts();
+        const std::vector<double> x0 = c.reference_x(), y0 = c.reference_y();
+        const std::vector<std::int32_t> ix0 = c.reference_image_x(), iy0 = c.reference_image_y();
+        const long before = c.rebuild_count();
+        sim.step();
+        const Bodies& b = sim.bodies();
+        double worst = 0.0;
+        for (std::size_t i = 1; i < b.size(); ++i) {
+          const double dx = (b.x[i] - x0[i]) + m.box_x * (b.image_x[i] - ix0[i]);
+          const double dy = (b.y[i] - y0[i]) + m.box_y * (b.image_y[i] - iy0[i]);
+          worst = std::max(worst, dx * dx + dy * dy);
+        }
+        const double tx = (b.x[0] - x0[0]) + m.box_x * (b.image_x[0] - ix0[0]);
+        const double ty = (b.y[0] - y0[0]) + m.box_y * (b.image_y[0] - iy0[0]);
+        const bool due = worst > half_skin * half_skin || tx * tx + ty * ty > reach * reach;
+        const bool rebuilt = sim.contacts().rebuild_count() > before;
+        ASSERT_EQ(rebuilt, due) << boundary << ", step " << k << ": largest grain displacement "
+                                << std::sqrt(worst) << " against half the skin " << half_skin;
+        rebuilds += rebuilt;
+      }
+      EXPECT_GT(rebuilds, 5) << boundary << ": the run must rebuild its list several times; skin " << m.skin << ", count " << sim.contacts().rebuild_count();
+    }
+  }
+}
