@@ -475,6 +475,12 @@ std::vector<int> spatial_order(const std::vector<double>& x, const std::vector<d
   return order;
 }
 
+std::vector<int> memory_order(const std::vector<double>& x, const std::vector<double>& y,
+                              double box_x, double box_y, bool periodic_y) {
+  const double row_cut = (periodic_y ? 2.0 : 1.0) * box_x, column_cut = 2.0 * box_y;
+  if (column_cut < row_cut) return spatial_order(y, x, box_y, box_x, 2.0);  // x runs slowest
+  return spatial_order(x, y, box_x, box_y, 2.0);
+}
 
 Packing make_packing(const PackingRequest& q) {
   validate(q);
@@ -561,7 +567,7 @@ Packing make_packing(const PackingRequest& q) {
     p.y[i] = g.walls ? s.disk[i].y : wrap(s.disk[i].y, q.box_y);
     p.diameter[i] = 2.0 * s.disk[i].radius;
   }
-  const std::vector<int> order = spatial_order(p.x, p.y, q.box_x, q.box_y, 2.0);
+  const std::vector<int> order = memory_order(p.x, p.y, q.box_x, q.box_y, !g.walls);
   permute(p.x, order);
   permute(p.y, order);
   permute(p.diameter, order);

@@ -38,6 +38,14 @@ Packing make_packing(const PackingRequest& request);
 // index. Neighbours then sit close in memory, which the force loop's caches need.
 std::vector<int> spatial_order(const std::vector<double>& x, const std::vector<double>& y,
                                double box_x, double box_y, double cell);
+// The grains' id order for a run: spatial_order in rows of cells, or in columns where the
+// cut between two threads' halves of the ids is shorter so. Two halves of a periodic box
+// meet along the middle cut and along the box's seam: rows cut 2 lx with y periodic and lx
+// between walls, columns always 2 ly (x is periodic). Each thread's bodies near a cut are
+// read by the other thread's pair loop, and their cache lines then move between the cores
+// at every step, so a shorter cut is a cheaper step on two threads.
+std::vector<int> memory_order(const std::vector<double>& x, const std::vector<double>& y,
+                              double box_x, double box_y, bool periodic_y);
 
 // Largest overlap of a configuration (pairs, walls and the tracer at the box centre).
 double largest_overlap(const PackingRequest& geometry, const std::vector<double>& x,

@@ -70,12 +70,14 @@ std::string hex(std::uint64_t v) {
   return buf;
 }
 
+// Re-pinned on purpose: 2026-12-12, the periodic scene's grains got their ids in columns
+// (engine/packing.hpp memory_order): the same positions, other ids, so other sums.
 const std::vector<CiScene>& ci_scenes() {
   static const std::vector<CiScene> scenes = {
       {"frictional walls", {}, 0x3784c2b2c1485954ULL},
       {"frictionless walls", {"grains.mu_s=0"}, 0xa5fb45ce934e74dfULL},
       {"plate friction 1e-3", {"grains.mu_s=0", "plate.mu=1e-3"}, 0x84a6f6448501c934ULL},
-      {"periodic y no rolling resistance", {"box.y_boundary=periodic", "contact.rolling_resistance=0"}, 0x56cfae9e51cf6070ULL},
+      {"periodic y no rolling resistance", {"box.y_boundary=periodic", "contact.rolling_resistance=0"}, 0xc3a9541788606e09ULL},
   };
   return scenes;
 }

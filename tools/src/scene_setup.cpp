@@ -50,7 +50,7 @@ SceneSetup build_scene(const Scenario& scenario, const std::string& initial_file
     if (s.has_tracer)
       s.removed_by_tracer = remove_overlapping(grains, cx, cy, tracer_d, model.box_x, model.box_y, !model.has_walls());
     // Files come in any order (LAMMPS's is random); ids follow space, for the caches.
-    const std::vector<int> order = spatial_order(grains.x, grains.y, model.box_x, model.box_y, 2.0);
+    const std::vector<int> order = memory_order(grains.x, grains.y, model.box_x, model.box_y, !model.has_walls());
     GrainSet sorted = grains;
     for (std::size_t k = 0; k < order.size(); ++k) {
       sorted.x[k] = grains.x[order[k]];
