@@ -246,9 +246,11 @@ void Simulation::evaluate_pair_forces() {
   if (in_step_lists_) {
     // This thread's changed pairs, while their flags are in its cache (a scan of all flags
     // by one thread after the step would pull the other threads' flags across).
-    std::vector<std::uint32_t>& changed = changed_pairs_[thread_index()];
-    for_each_flagged(contacts_.touching.data(), begin, end, kPairChanged,
-                     [&](long q) { changed.push_back(static_cast<std::uint32_t>(q)); });
+    std::vector<ContactChange>& changed = changes_[thread_index()].pairs;
+    const std::uint8_t* touch = contacts_.touching.data();
+    for_each_flagged(touch, begin, end, kPairChanged, [&](long q) {
+      changed.push_back({contacts_.first[q], contacts_.second[q], (touch[q] & 1u) != 0});
+    });
   }
   team_barrier();
 }
@@ -362,7 +364,12 @@ void Simulation::gather_forces() {
         block_wall = 0.0;
       }
       wall_touching_[i] = static_cast<std::uint8_t>(now | (((was ^ now) & 3u) << 2));
-      if (in_step_lists_ && ((was ^ now) & 3u) != 0) changed_walls_[thread_index()].push_back(static_cast<std::uint32_t>(i));
+      if (in_step_lists_ && ((was ^ now) & 3u) != 0) {
+        std::vector<ContactChange>& changed = changes_[thread_index()].walls;
+        const auto body = static_cast<std::uint32_t>(i);
+        if ((was ^ now) & 1u) changed.push_back({body, kBottomWall, (now & 1u) != 0});
+        if ((was ^ now) & 2u) changed.push_back({body, kTopWall, (now & 2u) != 0});
+      }
     }
     b.fx[i] = fx;
     b.fy[i] = fy;
@@ -508,63 +515,82 @@ void Simulation::forget_drift_bounds() {
   drift_bounds_.assign(static_cast<std::size_t>(threads_), DriftBound{});
 }
 
-// One parallel region per step: each thread runs every phase on its own share of the
-// bodies, with barriers between the phases, which cost less than starting a team for each
-// (about 1.4 against 3 us on 2 cores here).
-void Simulation::step(StepEnd end) {
+// One parallel region for all the steps: each thread runs every phase on its own share of
+// the bodies, with barriers between the phases, which cost less than starting a team for
+// each (about 1.4 against 3 us on 2 cores here). A step's gather and the next step's
+// kick-drift need no barrier between them: each thread kicks the bodies it gathered.
+void Simulation::advance(long steps, StepEnd end) {
   // The phases' barriers and shares bind to the innermost team: inside a caller's parallel
   // region they would bind to the caller's.
-  if (omp_in_parallel()) throw std::logic_error("Simulation::step called inside a parallel region");
+  if (omp_in_parallel()) throw std::logic_error("Simulation::advance called inside a parallel region");
   if (failed_step_) throw std::logic_error("this engine's last step failed part-way; restore a snapshot instead");
+  if (steps <= 0) return;
   const bool plate = model_.has_plate_friction();
-  const bool finish_kick = kick_pending_, complete = end == StepEnd::complete;
+  const bool first_finishes_kick = kick_pending_, complete = end == StepEnd::complete;
   rebuild_votes_.assign(static_cast<std::size_t>(threads_), 0);
   in_step_lists_ = list_changes_;
+  listed_from_ = step_ + 1;
+  listed_steps_ = 0;
   if (list_changes_) {
-    changed_pairs_.resize(static_cast<std::size_t>(threads_));
-    changed_walls_.resize(static_cast<std::size_t>(threads_));
-    for (auto& list : changed_pairs_) list.clear();
-    for (auto& list : changed_walls_) list.clear();
+    changes_.resize(static_cast<std::size_t>(threads_));
+    for (ChangeList& list : changes_) list.clear();
   }
   std::exception_ptr failure;  // a throw may not leave a parallel region: carried out instead
+  long failed_at = -1;         // the step (from 0) whose list rebuild threw
 #pragma omp parallel num_threads(threads_)
   {
     const int thread = omp_get_thread_num();
     shares_.start(thread);
-    bool moved;
-    if (plate) moved = finish_kick ? kick_drift<true, true>() : kick_drift<true, false>();
-    else moved = finish_kick ? kick_drift<false, true>() : kick_drift<false, false>();
-    if (moved) {
-      shares_.stop(thread);  // the rebuild is one thread's: not a measure of its speed
+    for (long s = 0; s < steps; ++s) {
+      const bool finish_kick = s > 0 || first_finishes_kick;
+      bool moved;
+      if (plate) moved = finish_kick ? kick_drift<true, true>() : kick_drift<true, false>();
+      else moved = finish_kick ? kick_drift<false, true>() : kick_drift<false, false>();
+      if (moved) {
+        shares_.stop(thread);  // the rebuild is one thread's: not a measure of its speed
 #pragma omp single
-      {
-        try {
-          rebuild_contacts();
-        } catch (...) {
-          failure = std::current_exception();
+        {
+          try {
+            rebuild_contacts();
+          } catch (...) {
+            failure = std::current_exception();
+            failed_at = s;
+          }
         }
+        shares_.start(thread);
       }
-      shares_.start(thread);
-    }
-    if (!failure) {  // the same on every thread: read after the single's barrier
+      if (failure) break;  // the same on every thread: read after the single's barrier
       evaluate_forces();
-      if (complete) {
+      if (complete && s + 1 == steps) {
         if (plate) half_kick<true>(); else half_kick<false>();
       }
+      if (in_step_lists_) changes_[static_cast<std::size_t>(thread)].end_step();
     }
     shares_.stop(thread);
   }
-  if (shares_.end_step()) forget_drift_bounds();  // a bound holds for its thread's old share
-  kick_pending_ = false;  // a pending kick was done in kick_drift, before any rebuild could fail
+  const long done = failure ? failed_at : steps;
+  step_ += done;
+  listed_steps_ = done;
+  if (shares_.end_steps(done)) forget_drift_bounds();  // a bound holds for its thread's old share
   if (failure) {
     // The bodies have drifted but the list may be half built: no further step, and no
     // contact changes from lists that this step did not fill.
+    kick_pending_ = false;  // the failed step's kick-drift did the pending kick
     failed_step_ = true;
     in_step_lists_ = false;
     std::rethrow_exception(failure);
   }
   kick_pending_ = !complete;
-  ++step_;
+}
+
+void Simulation::run(long steps) {
+  // In runs of a balancing window, so that the threads' shares can move between them.
+  for (long done = 0; done < steps;) {
+    const long n = std::min(steps - done, ThreadShares::kWindow);
+    done += n;
+    advance(n, done < steps ? StepEnd::kick_pending : StepEnd::complete);
+  }
+  complete_kick();
 }
 
 Share Simulation::own_share() const { return shares_.share(omp_get_thread_num(), omp_get_num_threads()); }
@@ -634,8 +660,24 @@ void Simulation::list_contact_changes(bool on) {
   in_step_lists_ = false;
 }
 
-void Simulation::contact_changes(std::vector<ContactChange>& out) const {
+void Simulation::contact_changes(std::vector<ContactChange>& out) const { contact_changes(step_, out); }
+
+void Simulation::contact_changes(long step, std::vector<ContactChange>& out) const {
   out.clear();
+  if (in_step_lists_) {  // the threads' lists from the last advance(), in share (so id) order
+    if (step < listed_from_ || step >= listed_from_ + listed_steps_)
+      throw std::out_of_range("contact changes of step " + std::to_string(step) + ": the lists hold steps " +
+                              std::to_string(listed_from_) + " to " + std::to_string(listed_from_ + listed_steps_ - 1));
+    const auto s = static_cast<std::size_t>(step - listed_from_);
+    for (const ChangeList& list : changes_)
+      out.insert(out.end(), list.pairs.begin() + (s == 0 ? 0 : list.pair_ends[s - 1]), list.pairs.begin() + list.pair_ends[s]);
+    for (const ChangeList& list : changes_)
+      out.insert(out.end(), list.walls.begin() + (s == 0 ? 0 : list.wall_ends[s - 1]), list.walls.begin() + list.wall_ends[s]);
+    return;
+  }
+  if (step != step_)
+    throw std::out_of_range("contact changes of step " + std::to_string(step) + ": without listed changes "
+                            "(list_contact_changes) only the last step's are known");
   const std::uint8_t* touch = contacts_.touching.data();
   const std::uint8_t* wall = wall_touching_.data();
   auto add_pair = [&](long q) { out.push_back({contacts_.first[q], contacts_.second[q], (touch[q] & 1u) != 0}); };
@@ -644,13 +686,6 @@ void Simulation::contact_changes(std::vector<ContactChange>& out) const {
     if (wall[i] & 4u) out.push_back({i, kBottomWall, (wall[i] & 1u) != 0});
     if (wall[i] & 8u) out.push_back({i, kTopWall, (wall[i] & 2u) != 0});
   };
-  if (in_step_lists_) {  // the threads' lists from the last step, in share (so id) order
-    for (const auto& list : changed_pairs_)
-      for (std::uint32_t q : list) add_pair(q);
-    for (const auto& list : changed_walls_)
-      for (std::uint32_t i : list) add_walls(i);
-    return;
-  }
   for_each_flagged(touch, 0, static_cast<long>(contacts_.size()), kPairChanged, add_pair);
   if (model_.has_walls()) for_each_flagged(wall, 0, static_cast<long>(wall_touching_.size()), kWallChanged, add_walls);
 }

@@ -80,12 +80,14 @@ class Simulation {
   static Simulation restore(const Model& model, EngineState state, bool has_tracer, int threads = 1);
   EngineState snapshot() const;
 
-  void step(StepEnd end = StepEnd::complete);
+  void step(StepEnd end = StepEnd::complete) { advance(1, end); }
+  // `steps` steps in one parallel region (one start of the thread team instead of one per
+  // step): all but the last leave their second half-kick pending, the last ends as `end`
+  // says. The same bits as `steps` calls of step(). The threads' shares move only between
+  // calls (engine/thread_shares.hpp).
+  void advance(long steps, StepEnd end = StepEnd::complete);
   // `steps` steps, and the engine complete at the end.
-  void run(long steps) {
-    for (long s = 0; s < steps; ++s) step(s + 1 < steps ? StepEnd::kick_pending : StepEnd::complete);
-    complete_kick();
-  }
+  void run(long steps);
   // Does the second half-kick a kick_pending step left (nothing if none is pending).
   void complete_kick();
   bool kick_pending() const { return kick_pending_; }
@@ -133,8 +135,12 @@ class Simulation {
   }
   // Contacts that formed or broke in the last step, pairs in canonical order then walls.
   void contact_changes(std::vector<ContactChange>& out) const;
+  // The same for one step of the last advance(), when the changes are listed (below);
+  // otherwise only the last step's are known. Another step throws std::out_of_range.
+  void contact_changes(long step, std::vector<ContactChange>& out) const;
   // Collect the changes inside each step, thread by thread (cheaper than a scan of every
-  // flag afterwards when they are wanted at every step, as the event stream does).
+  // flag afterwards when they are wanted at every step, as the event stream does), for
+  // every step of an advance().
   void list_contact_changes(bool on);
   // Every contact now, as "begin" records in the same order (the start of a stream).
   void current_contacts(std::vector<ContactChange>& out) const;
@@ -190,9 +196,17 @@ class Simulation {
   std::vector<KickFactors> kick_factors_;
   std::vector<std::uint32_t> kick_class_;
   std::vector<ExternalForce> external_;
-  // Per thread: the pairs and wall-touching bodies whose contact changed in the last step.
-  std::vector<std::vector<std::uint32_t>> changed_pairs_, changed_walls_;
-  bool list_changes_ = false, in_step_lists_ = false;  // asked for; filled by the last step
+  // Per thread: the contacts of its share that changed in the steps of the last advance(),
+  // pairs and walls, and where each step's end (the counts after it). One line each at least.
+  struct alignas(64) ChangeList {
+    std::vector<ContactChange> pairs, walls;
+    std::vector<std::size_t> pair_ends, wall_ends;
+    void clear() { pairs.clear(); walls.clear(); pair_ends.clear(); wall_ends.clear(); }
+    void end_step() { pair_ends.push_back(pairs.size()); wall_ends.push_back(walls.size()); }
+  };
+  std::vector<ChangeList> changes_;
+  long listed_from_ = 0, listed_steps_ = 0;  // the steps the lists hold
+  bool list_changes_ = false, in_step_lists_ = false;  // asked for; filled by the last advance()
   bool failed_step_ = false;  // a step threw part-way (its list rebuild failed)
   bool kick_pending_ = false;  // the last step left its second half-kick (StepEnd)
   std::vector<std::uint8_t> rebuild_votes_;  // per thread: a body of its share needs a rebuild

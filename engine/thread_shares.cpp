@@ -56,8 +56,8 @@ void ThreadShares::stop(int thread) {
   b.since = Clock::time_point{};
 }
 
-bool ThreadShares::end_step() {
-  if (!balance_ || ++window_steps_ < kWindow) return false;
+bool ThreadShares::end_steps(long steps) {
+  if (!balance_ || (window_steps_ += steps) < kWindow) return false;
   window_steps_ = 0;
   const std::size_t threads = busy_.size();
   // Each thread's speed in blocks per busy second; the new share of each is the block

@@ -45,9 +45,9 @@ class ThreadShares {
   void start(int thread);
   void stop(int thread);
   void add_busy(int thread, double seconds) { busy_[static_cast<std::size_t>(thread)].seconds += seconds; }
-  // After a step (one thread, outside the parallel region): at the end of each window,
-  // moves the cuts. Returns true when they moved.
-  bool end_step();
+  // After `steps` steps (one thread, outside the parallel region): at the end of each
+  // window, moves the cuts. Returns true when they moved.
+  bool end_steps(long steps);
 
  private:
   using Clock = std::chrono::steady_clock;

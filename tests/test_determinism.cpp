@@ -471,3 +471,53 @@ TEST(Determinism, ListRebuildsExactlyWhenADisplacementPassesHalfTheSkin) {
     }
   }
 }
+
+// advance(k) runs k steps in one parallel region: the same bits as k calls of step(),
+// and the same contact changes, step by step, read back from its lists afterwards.
+TEST(Determinism, AdvanceInOneRegionIsBitwiseSingleSteps) {
+  for (const CiScene& scene : ci_scenes()) {
+    std::vector<std::string> overrides = scene.overrides;
+    overrides.push_back("run.skin=0.05");  // list rebuilds inside the segments
+    overrides.push_back("tracer.force=20");
+    const Scenario s = ci_scenario(overrides);
+    const SceneSetup setup = build_scene(s, "");
+    for (int threads : {1, 2, 3}) {
+      Simulation single(s.model(), setup.bodies, setup.has_tracer, 1);
+      Simulation segments(s.model(), setup.bodies, setup.has_tracer, threads);
+      single.list_contact_changes(true);
+      segments.list_contact_changes(true);
+      std::vector<ContactChange> a, b;
+      long changes = 0;
+      for (long length : {1L, 7L, 10L, 1L, 33L, 50L, 120L, 3L, 25L, 400L, 350L}) {
+        std::vector<std::vector<ContactChange>> expected;
+        for (long k = 0; k < length; ++k) {
+          single.step(k + 1 < length ? StepEnd::kick_pending : StepEnd::complete);
+          single.contact_changes(a);
+          expected.push_back(a);
+        }
+        segments.advance(length, StepEnd::complete);
+        ASSERT_EQ(segments.step_count(), single.step_count());
+        ASSERT_EQ(segments.state_digest(), single.state_digest()) << scene.name << ", threads " << threads;
+        const long first = segments.step_count() - length + 1;
+        for (long k = 0; k < length; ++k) {
+          segments.contact_changes(first + k, b);
+          ASSERT_TRUE(same_changes(expected[static_cast<std::size_t>(k)], b)) << scene.name << ": step " << first + k;
+          changes += static_cast<long>(b.size());
+        }
+        segments.contact_changes(b);  // the last step's, as after step()
+        ASSERT_TRUE(same_changes(expected.back(), b)) << scene.name;
+        EXPECT_THROW(segments.contact_changes(first - 1, b), std::out_of_range);
+        EXPECT_THROW(segments.contact_changes(first + length, b), std::out_of_range);
+      }
+      EXPECT_GT(changes, 10) << scene.name << ": the scene must make and break contacts";
+      EXPECT_GT(segments.contacts().rebuild_count(), 3) << scene.name << ": rebuilds must fall inside segments";
+      // A segment may end with its kick pending, like a step.
+      single.step(StepEnd::kick_pending);
+      single.step();
+      segments.advance(2, StepEnd::kick_pending);
+      EXPECT_TRUE(segments.kick_pending());
+      segments.complete_kick();
+      EXPECT_EQ(segments.state_digest(), single.state_digest()) << scene.name;
+    }
+  }
+}

@@ -12,6 +12,7 @@
 #include <vector>
 
 #include "engine/contact_list.hpp"
+#include "tools/src/replay_commands.hpp"
 
 #include "tests/test_util.hpp"
 
@@ -37,6 +38,16 @@ std::vector<double> read_field(const std::string& path, const char* name) {
 }
 
 }  // namespace
+
+// The analyses advance from one sampled step to the next: the first one at or after the
+// replayed step, then every `every`.
+TEST(Fields, FirstSampledStepIsTheWindowsFirstStepNotBeforeNow) {
+  EXPECT_EQ(dragsim::first_sampled_step(5, 10, 3), 10);   // before the window: its start
+  EXPECT_EQ(dragsim::first_sampled_step(10, 10, 3), 10);  // at its start
+  EXPECT_EQ(dragsim::first_sampled_step(11, 10, 3), 13);  // between samples: the next
+  EXPECT_EQ(dragsim::first_sampled_step(13, 10, 3), 13);  // on a sample
+  EXPECT_EQ(dragsim::first_sampled_step(14, 10, 1), 14);
+}
 
 TEST(Fields, OneSampleMatchesAHandCalculationFromTheExportedState) {
   const fs::path root = fs::temp_directory_path() / ("dragsim_fields_" + std::to_string(getpid()));

@@ -170,6 +170,45 @@ TEST_F(Restart, OutputNeverChangesTheTrajectory) {
   EXPECT_EQ(digest_of(busy), digest_of(whole()));
 }
 
+// The run driver advances in stretches between the steps it reads state at, and writes
+// each stretch's contact events afterwards from the engine's per-step lists: the stream's
+// contact events are, step by step and in order, what an engine stepped once at a time
+// reports, and its chain frames fall where they should (at steps the stretches end on
+// without completing their kick).
+TEST_F(Restart, ContactEventsAreTheEngineStepByStep) {
+  const fs::path dir = root_ / "two_threads_chains";
+  ASSERT_EQ(sh(kBinary + " run " + kDemo + " --out " + dir.string() + " --quiet --steps 1200 --threads 2" +
+               sets({"output.force_chain_every=70"})),
+            0);
+  std::vector<std::string> logged, chains;
+  char buf[128];
+  for (const Event& e : read_event_stream((dir / "events/events.dse").string()).events) {
+    if (auto b = std::get_if<ContactBegin>(&e)) std::snprintf(buf, sizeof buf, "B %ld %u %u", (long)b->step, b->first, b->second);
+    else if (auto c = std::get_if<ContactEnd>(&e)) std::snprintf(buf, sizeof buf, "E %ld %u %u", (long)c->step, c->first, c->second);
+    else if (auto f = std::get_if<ForceChainFrame>(&e)) { chains.push_back(std::to_string(f->step)); continue; }
+    else continue;
+    if (std::string(buf).rfind("B 0 ", 0) != 0) logged.push_back(buf);  // the opening contacts aside
+  }
+  Scenario s = Scenario::from_file(kDemo);
+  for (const auto& o : kScene) s.apply_override(o);
+  SceneSetup setup = build_scene(s, "");
+  Simulation sim(s.model(), std::move(setup.bodies), setup.has_tracer, 1);
+  std::vector<std::string> expected, expected_chains = {"0"};  // a fresh run logs its start frame
+  std::vector<ContactChange> changes;
+  for (long k = 1; k <= 1200; ++k) {
+    sim.step();
+    sim.contact_changes(changes);
+    for (const ContactChange& c : changes) {
+      std::snprintf(buf, sizeof buf, "%s %ld %u %u", c.begin ? "B" : "E", k, c.first, c.second);
+      expected.push_back(buf);
+    }
+    if (k % 70 == 0) expected_chains.push_back(std::to_string(k));
+  }
+  EXPECT_GT(expected.size(), 30u);  // contacts made and broken along the way
+  EXPECT_EQ(logged, expected);
+  EXPECT_EQ(chains, expected_chains);
+}
+
 // Replay: the state rebuilt at any step equals the live state there (the live run logged
 // its digest at every step in the busy-output run).
 TEST_F(Restart, ReplayRebuildsTheLiveStateBitwise) {

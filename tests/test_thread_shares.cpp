@@ -17,7 +17,7 @@ bool end_window(ThreadShares& shares, const std::vector<double>& seconds) {
   for (long s = 0; s < ThreadShares::kWindow; ++s) {
     for (std::size_t t = 0; t < seconds.size(); ++t)
       shares.add_busy(static_cast<int>(t), seconds[t] / ThreadShares::kWindow);
-    moved = shares.end_step();
+    moved = shares.end_steps(1);
   }
   return moved;
 }
@@ -84,8 +84,8 @@ TEST(ThreadShares, ATimerStoppedOutsideAStepAddsNothing) {
   shares.start(1);
   shares.stop(1);
   shares.stop(1);  // stopped twice: counted once
-  for (long s = 0; s + 1 < ThreadShares::kWindow; ++s) EXPECT_FALSE(shares.end_step());
+  for (long s = 0; s + 1 < ThreadShares::kWindow; ++s) EXPECT_FALSE(shares.end_steps(1));
   // Thread 0 measured nothing: no measure, so the cuts stay.
-  EXPECT_FALSE(shares.end_step());
+  EXPECT_FALSE(shares.end_steps(1));
   EXPECT_EQ(shares.cuts(), (std::vector<long>{0, 5, 10}));
 }

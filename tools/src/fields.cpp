@@ -61,9 +61,8 @@ int fields_command(const std::vector<std::string>& dirs, const FieldOptions& o) 
     if (!sim.has_tracer()) throw InputError(dir + " has no tracer: fields are taken in the tracer's frame");
     std::vector<ChainContact> chain;
     auto relative = [&](std::size_t i, double& x, double& y) { sim.separation(i, 0, x, y); };
-    for (long step = sim.step_count(); step <= o.to; ++step) {
-      if (step > sim.step_count()) sim.step();
-      if (step < o.from || (step - o.from) % o.every != 0) continue;
+    for (long step = first_sampled_step(sim.step_count(), o.from, o.every); step <= o.to; step += o.every) {
+      if (step > sim.step_count()) sim.advance(step - sim.step_count());
       ++samples;
       const Bodies& b = sim.bodies();
       const double vtx = b.vx[0], vty = b.vy[0];

@@ -17,6 +17,12 @@ struct ReplayedState {
 };
 ReplayedState replay_to(const std::string& dir, long step, int threads, bool stepped = false);
 
+// The first step at or after `now` of a window that samples steps from, from + every, ...
+// (the analyses then advance() from one sample to the next: one thread team per stretch).
+inline long first_sampled_step(long now, long from, long every) {
+  return now <= from ? from : from + (now - from + every - 1) / every * every;
+}
+
 // read_checkpoint, with damage reported as bad input (exit code 2).
 Checkpoint read_checkpoint_or_input_error(const std::string& path);
 

@@ -150,20 +150,33 @@ class Outputs {
     return step % sample_every_ == 0 || (events_ && step % digest_every_ == 0) || step % checkpoint_every_ == 0;
   }
 
-  // Called after every step (and once for the start state of a fresh run).
-  void observe(bool start) {
+  // Whether observe() after this step reads anything but contact changes: the steps a run
+  // of steps must stop at. Force chains need the step's forces, not its velocities.
+  bool observes_at(long step) const {
+    return reads_state_at(step) || (events_ && chain_every_ > 0 && step % chain_every_ == 0);
+  }
+
+  // Called after every advance() with the first step it took (and once for the start
+  // state of a fresh run): the contact changes of each of its steps, then everything else
+  // at its last.
+  void observe(bool start, long first_step = 0) {
     const long step = sim_.step_count();
     if (events_) {
-      // A stream opens with every contact that exists at its first step.
-      if (start)
+      auto add = [&](long at) {
+        for (const ContactChange& c : changes_) {
+          if (c.begin)
+            events_->add(ContactBegin{at, c.first, c.second});
+          else
+            events_->add(ContactEnd{at, c.first, c.second});
+        }
+      };
+      if (start) {  // a stream opens with every contact that exists at its first step
         sim_.current_contacts(changes_);
-      else
-        sim_.contact_changes(changes_);
-      for (const ContactChange& c : changes_) {
-        if (c.begin)
-          events_->add(ContactBegin{step, c.first, c.second});
-        else
-          events_->add(ContactEnd{step, c.first, c.second});
+        add(step);
+      }
+      for (long at = first_step; !start && at <= step; ++at) {
+        sim_.contact_changes(at, changes_);
+        add(at);
       }
     }
     // A restored start has no force evaluation of its own (wall and plate forces, chains):
@@ -316,10 +329,16 @@ int drive_run_logged(Simulation& sim, const Scenario& scenario, const RunDirecto
     return step % stability_every == 0 || step % checkpoint_every == 0 || step == target;
   };
   while (sim.step_count() < target && !stop_signal) {
-    // A step that nothing reads the velocities after leaves its second half-kick to the
-    // next step's pass over the bodies (the same bits, one pass less).
-    const long next = sim.step_count() + 1;
-    sim.step(checks_stability(next) || outputs.reads_state_at(next) ? StepEnd::complete : StepEnd::kick_pending);
+    // The steps up to the next one that something but contact changes is read at run in
+    // one advance() (one start of the thread team), each leaving its second half-kick to
+    // the next step's pass over the bodies (the same bits, one pass less); the last one
+    // completes its kick only if something reads velocities after it.
+    const long first_step = sim.step_count() + 1;
+    long last_step = first_step;
+    while (last_step < target && !checks_stability(last_step) && !outputs.observes_at(last_step)) ++last_step;
+    sim.advance(last_step - first_step + 1, checks_stability(last_step) || outputs.reads_state_at(last_step)
+                                                ? StepEnd::complete
+                                                : StepEnd::kick_pending);
     const long step = sim.step_count();
     // Checked before anything is written, so a blown-up state never becomes a checkpoint.
     if (checks_stability(step)) {
@@ -328,7 +347,7 @@ int drive_run_logged(Simulation& sim, const Scenario& scenario, const RunDirecto
         throw RunFailure(problem + ". Stopped without writing this state; the last checkpoint (step " +
                          std::to_string(outputs.last_checkpoint()) + ") is kept");
     }
-    outputs.observe(false);
+    outputs.observe(false, first_step);
     if (step % sample_every == 0) {
       window_v += -outputs.last_row().vx;
       window_f += outputs.last_row().fx_contact;

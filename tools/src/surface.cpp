@@ -86,9 +86,8 @@ int surface_command(const std::vector<std::string>& dirs, const SurfaceOptions& 
     Profile current(o.bins);
     long in_block = 0;
     std::vector<ChainContact> chain;
-    for (long step = sim.step_count(); step <= o.to; ++step) {
-      if (step > sim.step_count()) sim.step();
-      if (step < o.from || (step - o.from) % o.every != 0) continue;
+    for (long step = first_sampled_step(sim.step_count(), o.from, o.every); step <= o.to; step += o.every) {
+      if (step > sim.step_count()) sim.advance(step - sim.step_count());
       const double vtx = b.vx[0], vty = b.vy[0];
       for (std::size_t i = 1; i < b.size(); ++i) {
         double x, y;
