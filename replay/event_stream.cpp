@@ -356,7 +356,7 @@ std::vector<unsigned char> read_whole_file(const std::string& path) {
 // ---- file output ------------------------------------------------------------------------
 
 // Writes all of `bytes`, then fsyncs: a frame counts as written only once it is durable.
-void write_all_and_sync(int fd, const std::string& path, const std::string& bytes) {
+void write_all_and_sync(int fd, const std::string& path, const std::string& bytes, bool sync = true) {
   std::size_t done = 0;
   while (done < bytes.size()) {
     ssize_t n = ::write(fd, bytes.data() + done, bytes.size() - done);
@@ -364,7 +364,7 @@ void write_all_and_sync(int fd, const std::string& path, const std::string& byte
     if (n <= 0) throw EventStreamError("cannot write event stream '" + path + "': " + errno_text(n < 0 ? errno : EIO));
     done += static_cast<std::size_t>(n);
   }
-  if (::fsync(fd) != 0) throw EventStreamError("cannot fsync event stream '" + path + "': " + errno_text(errno));
+  if (sync && ::fsync(fd) != 0) throw EventStreamError("cannot fsync event stream '" + path + "': " + errno_text(errno));
 }
 
 }  // namespace
@@ -451,12 +451,16 @@ void EventWriter::add(const Event& event) {
   ++impl_->pending_events;
 }
 
-void EventWriter::flush() {
+void EventWriter::flush(bool sync) {
   Impl& s = *impl_;
-  if (s.pending_events == 0) return;
+  if (s.pending_events == 0) {
+    if (sync && ::fsync(s.fd) != 0)  // frames written without a sync since the last one
+      throw EventStreamError("cannot fsync event stream '" + s.path + "': " + errno_text(errno));
+    return;
+  }
   const std::string frame = compress_frame(s.cctx, s.pending);
   try {
-    write_all_and_sync(s.fd, s.path, frame);
+    write_all_and_sync(s.fd, s.path, frame, sync);
   } catch (...) {
     // Cut a partial frame back off (best effort), so a later flush still lands on a boundary
     // and the buffered events are kept for it.
@@ -465,11 +469,15 @@ void EventWriter::flush() {
   }
   s.offset += frame.size();
   s.pending.clear();
+  // A buffer that held a large frame (a stream's opening contacts: about 16 B per body)
+  // gives that memory back instead of keeping it for the rest of the run.
+  if (s.pending.capacity() > (std::size_t{1} << 20)) std::string().swap(s.pending);
   s.pending_events = 0;
 }
 
 std::uint64_t EventWriter::offset() const { return impl_->offset; }
 std::size_t EventWriter::buffered() const { return impl_->pending_events; }
+std::size_t EventWriter::buffered_bytes() const { return impl_->pending.size(); }
 
 // ---- reader -----------------------------------------------------------------------------
 

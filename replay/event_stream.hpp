@@ -53,9 +53,14 @@ class EventWriter {
   EventWriter& operator=(const EventWriter&) = delete;
 
   void add(const Event& event);
-  void flush();                       // writes buffered events as one frame, then fflush + fsync
+  // Writes the buffered events as one frame, then (with `sync`) fsyncs the file. A
+  // checkpoint needs the sync; a frame written only to bound the buffer does not (a frame
+  // cut off by a crash is a truncated tail, and a resume cuts back to its checkpoint's
+  // offset anyway).
+  void flush(bool sync = true);
   std::uint64_t offset() const;       // bytes in the file after the last flush (a frame boundary)
   std::size_t buffered() const;       // events not yet flushed
+  std::size_t buffered_bytes() const;  // their encoded size
 
  private:
   struct Impl;

@@ -248,6 +248,33 @@ TEST_F(EventStream, ResumeAtFrameBoundary) {
   EXPECT_TRUE(r.events == first_n(w.events, w.counts[1]));
 }
 
+// Frames written without a sync (the run driver's, to bound its buffer between
+// checkpoints) are frames like any other: the stream reads back whole, frame by frame,
+// and the buffer is empty after each.
+TEST_F(EventStream, UnsyncedFramesReadBackLikeSyncedOnes) {
+  const std::string p = path("s.events");
+  const std::vector<Event> a = frame_events(1, 40), b = frame_events(2, 40);
+  {
+    EventWriter writer(p, "test-fingerprint");
+    for (const Event& e : a) writer.add(e);
+    EXPECT_GT(writer.buffered_bytes(), 0u);
+    const std::uint64_t before = writer.offset();
+    writer.flush(false);
+    EXPECT_GT(writer.offset(), before);
+    EXPECT_EQ(writer.buffered(), 0u);
+    EXPECT_EQ(writer.buffered_bytes(), 0u);
+    for (const Event& e : b) writer.add(e);
+    writer.flush();
+    writer.flush();  // nothing buffered: only the sync
+  }
+  const StreamContents c = read_event_stream(p);
+  EXPECT_EQ(c.tail, StreamTail::clean) << c.problem;
+  std::vector<Event> expect = a;
+  expect.insert(expect.end(), b.begin(), b.end());
+  EXPECT_TRUE(c.events == expect);
+  EXPECT_EQ(c.frame_ends.size(), 4u);  // the magic, the header and two frames of events
+}
+
 // A text file is not a stream: read throws, is_event_stream_file says no; a stream says yes.
 TEST_F(EventStream, TextFileIsNotAStream) {
   const std::string text = path("notes.txt");

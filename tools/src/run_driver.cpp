@@ -116,6 +116,9 @@ TracerRow sample(const Simulation& sim) {
           gvx, f.wall_x, f.plate_x};
 }
 
+// Encoded contact events the stream buffers before it writes a frame between checkpoints.
+constexpr std::size_t kEventFrameBytes = 256 * 1024;
+
 // Everything the observers write, in one place, so the step loop stays short.
 class Outputs {
  public:
@@ -162,17 +165,22 @@ class Outputs {
   void observe(bool start, long first_step = 0) {
     const long step = sim_.step_count();
     if (events_) {
+      // A frame whenever the buffer holds kEventFrameBytes, so that neither the buffer nor
+      // the compressor's tables grow with the bodies or the checkpoint interval (a stream's
+      // opening contacts alone are about 16 B per body); the checkpoint's flush syncs them.
       auto add = [&](long at) {
         for (const ContactChange& c : changes_) {
           if (c.begin)
             events_->add(ContactBegin{at, c.first, c.second});
           else
             events_->add(ContactEnd{at, c.first, c.second});
+          if (events_->buffered_bytes() >= kEventFrameBytes) write_event_frame();
         }
       };
       if (start) {  // a stream opens with every contact that exists at its first step
         sim_.current_contacts(changes_);
         add(step);
+        std::vector<ContactChange>().swap(changes_);  // 12 B per contact, not needed again
       }
       for (long at = first_step; !start && at <= step; ++at) {
         sim_.contact_changes(at, changes_);
@@ -203,6 +211,14 @@ class Outputs {
       events_->add(frame);
     }
     if (start || step % checkpoint_every_ == 0) checkpoint();
+  }
+
+  void write_event_frame() {
+    try {
+      events_->flush(false);
+    } catch (const EventStreamError& e) {
+      throw RunFailure(e.what());
+    }
   }
 
   // Flushes the samples and events, then writes a checkpoint that records the stream's
