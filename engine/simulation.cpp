@@ -487,7 +487,10 @@ bool Simulation::kick_drift() {
   // reached half the skin: the vote is the same as a look at every step, without the
   // reference positions' 24 bytes per body on most steps. The bound is a 1% margin short
   // of half the skin, far beyond the rounding of the positions (1e-14 per step).
+  // A team smaller than threads_ (OpenMP may give one) has other shares than the bounds
+  // were kept for: it looks at every step, and advance() forgets its bounds afterwards.
   double& bound = drift_bounds_[thread_index()].distance;
+  if (omp_get_num_threads() != threads_) bound = std::numeric_limits<double>::infinity();
   bound += dt * std::sqrt(fastest);
   if (!(bound < 0.99 * half_skin)) {
     double worst = 0.0;
@@ -537,9 +540,11 @@ void Simulation::advance(long steps, StepEnd end) {
   }
   std::exception_ptr failure;  // a throw may not leave a parallel region: carried out instead
   long failed_at = -1;         // the step (from 0) whose list rebuild threw
+  int team = threads_;         // the threads OpenMP gave
 #pragma omp parallel num_threads(threads_)
   {
     const int thread = omp_get_thread_num();
+    if (thread == 0) team = omp_get_num_threads();
     shares_.start(thread);
     for (long s = 0; s < steps; ++s) {
       const bool finish_kick = s > 0 || first_finishes_kick;
@@ -571,7 +576,8 @@ void Simulation::advance(long steps, StepEnd end) {
   const long done = failure ? failed_at : steps;
   step_ += done;
   listed_steps_ = done;
-  if (shares_.end_steps(done)) forget_drift_bounds();  // a bound holds for its thread's old share
+  // A bound holds for its thread's share: not after the cuts move, nor after a smaller team.
+  if (shares_.end_steps(done) || team != threads_) forget_drift_bounds();
   if (failure) {
     // The bodies have drifted but the list may be half built: no further step, and no
     // contact changes from lists that this step did not fill.
@@ -610,6 +616,7 @@ void Simulation::set_threads(int threads) {
 
 void Simulation::fix_thread_shares(const std::vector<long>& cuts) {
   shares_.fix(cuts);
+  load_balancing_ = false;  // until set_load_balancing(true), set_threads() included
   forget_drift_bounds();
 }
 
@@ -669,10 +676,13 @@ void Simulation::contact_changes(long step, std::vector<ContactChange>& out) con
       throw std::out_of_range("contact changes of step " + std::to_string(step) + ": the lists hold steps " +
                               std::to_string(listed_from_) + " to " + std::to_string(listed_from_ + listed_steps_ - 1));
     const auto s = static_cast<std::size_t>(step - listed_from_);
+    // A list with no end for the step belongs to a thread that OpenMP did not start.
     for (const ChangeList& list : changes_)
-      out.insert(out.end(), list.pairs.begin() + (s == 0 ? 0 : list.pair_ends[s - 1]), list.pairs.begin() + list.pair_ends[s]);
+      if (s < list.pair_ends.size())
+        out.insert(out.end(), list.pairs.begin() + (s == 0 ? 0 : list.pair_ends[s - 1]), list.pairs.begin() + list.pair_ends[s]);
     for (const ChangeList& list : changes_)
-      out.insert(out.end(), list.walls.begin() + (s == 0 ? 0 : list.wall_ends[s - 1]), list.walls.begin() + list.wall_ends[s]);
+      if (s < list.wall_ends.size())
+        out.insert(out.end(), list.walls.begin() + (s == 0 ? 0 : list.wall_ends[s - 1]), list.walls.begin() + list.wall_ends[s]);
     return;
   }
   if (step != step_)

@@ -209,6 +209,18 @@ TEST_F(Restart, ContactEventsAreTheEngineStepByStep) {
   EXPECT_EQ(chains, expected_chains);
 }
 
+// OpenMP may start fewer threads than asked for (OMP_THREAD_LIMIT, OMP_DYNAMIC): the
+// engine then shares the bodies equally among those it got, and the run, its events
+// included, is bitwise the one-thread run.
+TEST_F(Restart, FewerThreadsThanAskedForGiveTheSameRun) {
+  const fs::path dir = root_ / "thread_limit";
+  ASSERT_EQ(sh("OMP_THREAD_LIMIT=2 " + kBinary + " run " + kDemo + " --out " + dir.string() +
+               " --quiet --steps 3000 --threads 3" + sets()),
+            0);
+  EXPECT_EQ(digest_of(dir), digest_of(whole()));
+  EXPECT_EQ(events_of(dir), events_of(whole()));
+}
+
 // Replay: the state rebuilt at any step equals the live state there (the live run logged
 // its digest at every step in the busy-output run).
 TEST_F(Restart, ReplayRebuildsTheLiveStateBitwise) {

@@ -159,34 +159,41 @@ class Outputs {
     return reads_state_at(step) || (events_ && chain_every_ > 0 && step % chain_every_ == 0);
   }
 
-  // Called after every advance() with the first step it took (and once for the start
-  // state of a fresh run): the contact changes of each of its steps, then everything else
-  // at its last.
-  void observe(bool start, long first_step = 0) {
+  // The contact events of each step of the last advance(), from its first (or, at the
+  // start of a fresh run, every contact there is). Written before the stability check, so a
+  // run that blows up keeps the events of the steps before it.
+  void observe_contacts(bool start, long first_step = 0) {
+    if (!events_) return;
     const long step = sim_.step_count();
-    if (events_) {
-      // A frame whenever the buffer holds kEventFrameBytes, so that neither the buffer nor
-      // the compressor's tables grow with the bodies or the checkpoint interval (a stream's
-      // opening contacts alone are about 16 B per body); the checkpoint's flush syncs them.
-      auto add = [&](long at) {
-        for (const ContactChange& c : changes_) {
-          if (c.begin)
-            events_->add(ContactBegin{at, c.first, c.second});
-          else
-            events_->add(ContactEnd{at, c.first, c.second});
-          if (events_->buffered_bytes() >= kEventFrameBytes) write_event_frame();
-        }
-      };
-      if (start) {  // a stream opens with every contact that exists at its first step
-        sim_.current_contacts(changes_);
-        add(step);
-        std::vector<ContactChange>().swap(changes_);  // 12 B per contact, not needed again
+    auto add = [&](long at, bool split) {
+      for (const ContactChange& c : changes_) {
+        if (c.begin)
+          events_->add(ContactBegin{at, c.first, c.second});
+        else
+          events_->add(ContactEnd{at, c.first, c.second});
+        if (split && events_->buffered_bytes() >= kEventFrameBytes) write_event_frame();
       }
-      for (long at = first_step; !start && at <= step; ++at) {
-        sim_.contact_changes(at, changes_);
-        add(at);
-      }
+    };
+    // A frame once kEventFrameBytes are buffered, at the end of a step, so that neither the
+    // buffer nor the compressor's tables grow with the bodies or the checkpoint interval;
+    // the checkpoint's flush syncs them all. The opening contacts (about 16 B per body,
+    // followed at once by a checkpoint) are split inside their step.
+    if (start) {
+      sim_.current_contacts(changes_);
+      add(step, true);
+      std::vector<ContactChange>().swap(changes_);  // 12 B per contact, not needed again
+      return;
     }
+    for (long at = first_step; at <= step; ++at) {
+      sim_.contact_changes(at, changes_);
+      add(at, false);
+      if (events_->buffered_bytes() >= kEventFrameBytes) write_event_frame();
+    }
+  }
+
+  // After observe_contacts(): samples, digests, chains and checkpoints at the last step.
+  void observe(bool start) {
+    const long step = sim_.step_count();
     // A restored start has no force evaluation of its own (wall and plate forces, chains):
     // its first sample and frame come with its first step.
     const bool stepped = !(start && restored_start_);
@@ -328,7 +335,10 @@ int drive_run_logged(Simulation& sim, const Scenario& scenario, const RunDirecto
   const double small_mass = small_diameter * small_diameter;
   const double contact_time = contact_duration(model.normal_stiffness, model.normal_damping, 0.5 * small_mass);
   Outputs outputs(sim, scenario, dir, record, options);
-  if (options.fresh) outputs.observe(true);
+  if (options.fresh) {
+    outputs.observe_contacts(true);
+    outputs.observe(true);
+  }
 
   stop_signal = 0;
   auto previous_int = std::signal(SIGINT, on_stop_signal);
@@ -356,14 +366,15 @@ int drive_run_logged(Simulation& sim, const Scenario& scenario, const RunDirecto
                                                 ? StepEnd::complete
                                                 : StepEnd::kick_pending);
     const long step = sim.step_count();
-    // Checked before anything is written, so a blown-up state never becomes a checkpoint.
+    outputs.observe_contacts(false, first_step);
+    // Checked before anything else is written, so a blown-up state never becomes a checkpoint.
     if (checks_stability(step)) {
       const std::string problem = stability_problem(sim, small_diameter, contact_time);
       if (!problem.empty())
         throw RunFailure(problem + ". Stopped without writing this state; the last checkpoint (step " +
                          std::to_string(outputs.last_checkpoint()) + ") is kept");
     }
-    outputs.observe(false, first_step);
+    outputs.observe(false);
     if (step % sample_every == 0) {
       window_v += -outputs.last_row().vx;
       window_f += outputs.last_row().fx_contact;
