@@ -38,20 +38,26 @@ run() {  # name scenario extra-args...: the fastest of `repeats` runs is kept in
     "$(field "$work/$name" "['memory']['rss_bytes_per_particle']")"
 }
 ns() { field "$work/$1" "['ns_per_particle_step']"; }
-# One and two threads, alternated run by run, so that a slow spell of the VM (which can last
-# minutes) falls on both: every repeat gives one ratio, and their median is reported beside
-# the ratio of the fastest runs.
-thread_pairs() {
-  local args=(--initial "$pack" --out "$work/pair.try" --force --quiet --steps "$steps")
-  ratios=()
-  for _ in $(seq "$pair_repeats"); do
-    "$bin" run "$root/scenarios/bench/periodic_lammps.toml" "${args[@]}" --threads 1 >/dev/null 2>&1
-    local a; a=$(field "$work/pair.try" "['ns_per_particle_step']")
-    "$bin" run "$root/scenarios/bench/periodic_lammps.toml" "${args[@]}" --threads 2 >/dev/null 2>&1
-    local b; b=$(field "$work/pair.try" "['ns_per_particle_step']")
-    ratios+=("$(awk "BEGIN {printf \"%.3f\", $a / $b}")")
-  done
+# Two settings of the bench scene, alternated run by run, so that a slow spell of the VM
+# (which can last minutes) falls on both: prints ns(a) / ns(b) of one such pair. The
+# medians of these ratios are reported beside the ratios of the fastest runs.
+pair_ratio() {  # extra arguments of run a, then of run b (each one word-split string)
+  local base=(--initial "$pack" --out "$work/pair.try" --force --quiet --steps "$steps")
+  # shellcheck disable=SC2086
+  "$bin" run "$root/scenarios/bench/periodic_lammps.toml" "${base[@]}" $1 >/dev/null 2>&1
+  local a; a=$(field "$work/pair.try" "['ns_per_particle_step']")
+  # shellcheck disable=SC2086
+  "$bin" run "$root/scenarios/bench/periodic_lammps.toml" "${base[@]}" $2 >/dev/null 2>&1
+  local b; b=$(field "$work/pair.try" "['ns_per_particle_step']")
   rm -rf "$work/pair.try"
+  awk "BEGIN {printf \"%.4f\", $a / $b}"
+}
+alternated_pairs() {
+  thread_ratios=(); output_ratios=()
+  for _ in $(seq "$pair_repeats"); do
+    thread_ratios+=("$(pair_ratio "--threads 1" "--threads 2")")
+    output_ratios+=("$(pair_ratio "--threads 1" "--threads 1 --set output.events=false --set output.checkpoint_every=1000000000")")
+  done
 }
 pair_repeats=${BENCH_PAIR_REPEATS:-7}
 
@@ -87,18 +93,20 @@ out="$here/results/$(date -u +%Y-%m-%dT%H%MZ).md"
   echo
   t1=$(ns periodic_lammps_T1); t2=$(ns periodic_lammps_T2); q=$(ns periodic_lammps_no_output)
   fr=$(ns periodic_frictionless)
-  thread_pairs
-  /usr/bin/python3 - "$lammps_ns" "$t1" "$t2" "$q" "$fr" "$work" "${ratios[@]}" <<'PY'
+  alternated_pairs
+  /usr/bin/python3 - "$lammps_ns" "$t1" "$t2" "$q" "$fr" "$work" "${thread_ratios[*]}" "${output_ratios[*]}" <<'PY'
 import json, statistics, sys
 lammps, t1, t2, quiet, fr = map(float, sys.argv[1:6]); work = sys.argv[6]
-pairs = [float(r) for r in sys.argv[7:]]
+pairs = [float(r) for r in sys.argv[7].split()]
+outputs = [float(r) for r in sys.argv[8].split()]
 big = json.load(open(f"{work}/memory_420x105/summary.json")); small = json.load(open(f"{work}/memory_105x105/summary.json"))
 marginal = (big["memory"]["rss_bytes"] - small["memory"]["rss_bytes"]) / (big["particles"] - small["particles"])
 engine = (big["memory"]["engine_bytes"] - small["memory"]["engine_bytes"]) / (big["particles"] - small["particles"])
 print(f"- speed against LAMMPS, one thread, same scene and packing: **{lammps / t1:.2f}x** ({lammps:.1f} / {t1:.1f} ns per particle-step)")
 print(f"- two threads against one: {t1 / t2:.2f}x (fastest runs); {statistics.median(pairs):.2f}x median of {len(pairs)} alternated pairs "
       f"(each a one-thread then a two-thread run; all: {', '.join(f'{r:.2f}' for r in pairs)})")
-print(f"- events and checkpoints at default intervals cost {100 * (t1 - quiet) / quiet:+.1f}% against none")
+print(f"- events and checkpoints at default intervals cost {100 * (statistics.median(outputs) - 1):+.1f}% against none, median of "
+      f"{len(outputs)} alternated pairs (all: {', '.join(f'{100 * (r - 1):+.1f}%' for r in outputs)}); fastest runs: {100 * (t1 - quiet) / quiet:+.1f}%")
 print(f"- frictionless against frictional: {fr / t1:.2f} of the cost")
 print(f"- marginal memory: {marginal:.0f} B per particle, (RSS(N2) - RSS(N1)) / (N2 - N1) between the 420 x 105 and 105 x 105 walls scenes ({big['particles']} and {small['particles']} bodies), read from packing files")
 print(f"  (RSS moves with the allocator; the engine's own arrays hold {engine:.0f} B per particle, by capacity)")
