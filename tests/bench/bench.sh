@@ -52,10 +52,31 @@ pair_ratio() {  # extra arguments of run a, then of run b (each one word-split s
   rm -rf "$work/pair.try"
   awk "BEGIN {printf \"%.4f\", $a / $b}"
 }
+# One thread on each core in turn, then two threads: ns of the faster one-thread run over
+# ns of the two-thread run. This VM's vCPUs are not always equal (one can run 1.5 to 2 times
+# slower for minutes), and an unpinned one-thread run lands on either, which makes a plain
+# one/two pair read anything from 1.5 to 2.2.
+thread_ratio() {
+  local base=(--initial "$pack" --out "$work/pair.try" --force --quiet --steps "$steps")
+  local best=""
+  for cpu in 0 1; do
+    taskset -c "$cpu" "$bin" run "$root/scenarios/bench/periodic_lammps.toml" "${base[@]}" --threads 1 >/dev/null 2>&1
+    local t; t=$(field "$work/pair.try" "['ns_per_particle_step']")
+    if [ -z "$best" ] || awk "BEGIN {exit !($t < $best)}"; then best=$t; fi
+  done
+  "$bin" run "$root/scenarios/bench/periodic_lammps.toml" "${base[@]}" --threads 2 >/dev/null 2>&1
+  local b; b=$(field "$work/pair.try" "['ns_per_particle_step']")
+  rm -rf "$work/pair.try"
+  awk "BEGIN {printf \"%.4f\", $best / $b}"
+}
 alternated_pairs() {
   thread_ratios=(); output_ratios=()
   for _ in $(seq "$pair_repeats"); do
-    thread_ratios+=("$(pair_ratio "--threads 1" "--threads 2")")
+    if command -v taskset >/dev/null && [ "$(nproc)" -ge 2 ]; then
+      thread_ratios+=("$(thread_ratio)")
+    else
+      thread_ratios+=("$(pair_ratio "--threads 1" "--threads 2")")
+    fi
     output_ratios+=("$(pair_ratio "--threads 1" "--threads 1 --set output.events=false --set output.checkpoint_every=1000000000")")
   done
 }
@@ -103,8 +124,8 @@ big = json.load(open(f"{work}/memory_420x105/summary.json")); small = json.load(
 marginal = (big["memory"]["rss_bytes"] - small["memory"]["rss_bytes"]) / (big["particles"] - small["particles"])
 engine = (big["memory"]["engine_bytes"] - small["memory"]["engine_bytes"]) / (big["particles"] - small["particles"])
 print(f"- speed against LAMMPS, one thread, same scene and packing: **{lammps / t1:.2f}x** ({lammps:.1f} / {t1:.1f} ns per particle-step)")
-print(f"- two threads against one: {t1 / t2:.2f}x (fastest runs); {statistics.median(pairs):.2f}x median of {len(pairs)} alternated pairs "
-      f"(each a one-thread then a two-thread run; all: {', '.join(f'{r:.2f}' for r in pairs)})")
+print(f"- two threads against one: {t1 / t2:.2f}x (fastest runs); {statistics.median(pairs):.2f}x median of {len(pairs)} alternated sets "
+      f"(each one thread pinned to either core, the faster kept, then two threads; all: {', '.join(f'{r:.2f}' for r in pairs)})")
 print(f"- events and checkpoints at default intervals cost {100 * (statistics.median(outputs) - 1):+.1f}% against none, median of "
       f"{len(outputs)} alternated pairs (all: {', '.join(f'{100 * (r - 1):+.1f}%' for r in outputs)}); fastest runs: {100 * (t1 - quiet) / quiet:+.1f}%")
 print(f"- frictionless against frictional: {fr / t1:.2f} of the cost")
