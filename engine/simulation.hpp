@@ -172,7 +172,6 @@ class Simulation {
   void team_barrier();      // a barrier, left out of the thread's busy time
   void forget_drift_bounds();  // the shares changed: each thread looks at its bodies again
 
-
   Model model_;
   Bodies bodies_;
   bool has_tracer_;
