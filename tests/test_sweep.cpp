@@ -10,23 +10,42 @@
 
 #include "tests/test_util.hpp"
 
+using dragsim_test::kBinary;
+using dragsim_test::kDemo;
 using dragsim_test::slurp;
 using dragsim_test::sh;
 
 namespace fs = std::filesystem;
 
-TEST(Sweep, TableIsIndependentOfWorkersAndInterruptions) {
-  const fs::path root = fs::temp_directory_path() / ("dragsim_sweep_" + std::to_string(getpid()));
+namespace {
+
+// An empty scratch directory for one test's sweeps.
+fs::path fresh_root(const std::string& tag) {
+  const fs::path root = fs::temp_directory_path() / ("dragsim_sweep_" + tag + std::to_string(getpid()));
   fs::remove_all(root);
   fs::create_directories(root);
-  const std::string demo = std::string(DRAGSIM_SOURCE_DIR) + "/scenarios/demo.toml";
+  return root;
+}
+
+// A manifest `name` in `root` over the demo scene in the small CI box (40 x 30, D = 6),
+// writing to `out`: `grid` holds the axes (phi, force, seed, friction lines), `set` any
+// overrides after the box's. Returns its path.
+std::string write_manifest(const fs::path& root, const std::string& name, const std::string& out,
+                           const std::string& grid, long steps, const std::string& set = "") {
+  std::ofstream(root / name) << "[sweep]\nscenario = \"" << kDemo << "\"\nout = \"" << out << "\"\n"
+                             << grid << "steps = " << steps
+                             << "\nset = [\"box.lx=40\", \"box.ly=30\", \"tracer.diameter=6\"" << set << "]\n";
+  return (root / name).string();
+}
+
+}  // namespace
+
+TEST(Sweep, TableIsIndependentOfWorkersAndInterruptions) {
+  const fs::path root = fresh_root("");
   auto manifest = [&](const std::string& name, const std::string& out) {
-    std::ofstream(root / name) << "[sweep]\nscenario = \"" << demo << "\"\nout = \"" << out
-                               << "\"\nphi = [0.74, 0.76]\nforce = [0.5, 1.0]\nseed = [1, 2]\nfriction = [0.0, 0.2]\n"
-                                  "steps = 1500\nset = [\"box.lx=40\", \"box.ly=30\", \"tracer.diameter=6\"]\n";
-    return (root / name).string();
+    return write_manifest(root, name, out, "phi = [0.74, 0.76]\nforce = [0.5, 1.0]\nseed = [1, 2]\nfriction = [0.0, 0.2]\n", 1500);
   };
-  const std::string bin = DRAGSIM_BINARY;
+  const std::string bin = kBinary;
   const std::string one = manifest("one.toml", "one"), two = manifest("two.toml", "two");
   ASSERT_EQ(sh(bin + " sweep " + one + " --workers 1"), 0);
   ASSERT_EQ(sh(bin + " sweep " + two + " --workers 3"), 0);
@@ -41,7 +60,7 @@ TEST(Sweep, TableIsIndependentOfWorkersAndInterruptions) {
   ASSERT_EQ(sh(bin + " sweep " + two + " --workers 2"), 0);
   EXPECT_EQ(slurp(root / "two/results.csv"), table) << "a resumed sweep must give the same table";
   // Bad manifests are refused with the key named.
-  std::ofstream(root / "bad.toml") << "[sweep]\nscenario = \"" << demo << "\"\nout = \"x\"\nphi = [0.7]\nforce = [0.5]\n"
+  std::ofstream(root / "bad.toml") << "[sweep]\nscenario = \"" << kDemo << "\"\nout = \"x\"\nphi = [0.7]\nforce = [0.5]\n"
                                       "seed = [1]\nsteps = 10\nspeed = 3\n";
   EXPECT_EQ(sh(bin + " sweep " + (root / "bad.toml").string()), 2);
   fs::remove_all(root);
@@ -50,18 +69,12 @@ TEST(Sweep, TableIsIndependentOfWorkersAndInterruptions) {
 // A finished sweep asked for more steps extends each point from its last checkpoint; the
 // table (V, errors, digests) is then the table of a sweep run that long from the start.
 TEST(Sweep, MoreStepsExtendFinishedPointsBitwise) {
-  const fs::path root = fs::temp_directory_path() / ("dragsim_sweep_extend_" + std::to_string(getpid()));
-  fs::remove_all(root);
-  fs::create_directories(root);
-  const std::string demo = std::string(DRAGSIM_SOURCE_DIR) + "/scenarios/demo.toml";
+  const fs::path root = fresh_root("extend_");
   auto manifest = [&](const std::string& name, const std::string& out, int steps) {
-    std::ofstream(root / name) << "[sweep]\nscenario = \"" << demo << "\"\nout = \"" << out
-                               << "\"\nphi = [0.76]\nforce = [0.5, 1.0]\nseed = [1]\nfriction = [0.2]\nsteps = "
-                               << steps << "\nset = [\"box.lx=40\", \"box.ly=30\", \"tracer.diameter=6\", "
-                                           "\"output.checkpoint_every=500\"]\n";
-    return (root / name).string();
+    return write_manifest(root, name, out, "phi = [0.76]\nforce = [0.5, 1.0]\nseed = [1]\nfriction = [0.2]\n", steps,
+                          ", \"output.checkpoint_every=500\"");
   };
-  const std::string bin = DRAGSIM_BINARY;
+  const std::string bin = kBinary;
   ASSERT_EQ(sh(bin + " sweep " + manifest("long.toml", "long", 2000) + " --workers 2"), 0);
   ASSERT_EQ(sh(bin + " sweep " + manifest("grow.toml", "grow", 1000) + " --workers 2"), 0);
   const std::string short_table = slurp(root / "grow/results.csv");
@@ -80,18 +93,12 @@ TEST(Sweep, MoreStepsExtendFinishedPointsBitwise) {
 // one stopped part-way (preempted: no summary, its last checkpoints lost) is resumed, not
 // branched again. Each ends with the table of a local sweep run that long at once.
 TEST(Sweep, ArrayTasksExtendAndResumeLikeTheLocalSweep) {
-  const fs::path root = fs::temp_directory_path() / ("dragsim_sweep_task_" + std::to_string(getpid()));
-  fs::remove_all(root);
-  fs::create_directories(root);
-  const std::string demo = std::string(DRAGSIM_SOURCE_DIR) + "/scenarios/demo.toml";
+  const fs::path root = fresh_root("task_");
   auto manifest = [&](const std::string& name, const std::string& out, int steps) {
-    std::ofstream(root / name) << "[sweep]\nscenario = \"" << demo << "\"\nout = \"" << out
-                               << "\"\nphi = [0.76]\nforce = [0.5]\nseed = [1]\nsteps = " << steps
-                               << "\nset = [\"box.lx=40\", \"box.ly=30\", \"tracer.diameter=6\", "
-                                  "\"output.checkpoint_every=500\"]\n";
-    return (root / name).string();
+    return write_manifest(root, name, out, "phi = [0.76]\nforce = [0.5]\nseed = [1]\n", steps,
+                          ", \"output.checkpoint_every=500\"");
   };
-  const std::string bin = DRAGSIM_BINARY;
+  const std::string bin = kBinary;
   ASSERT_EQ(sh(bin + " sweep " + manifest("local.toml", "local", 2000) + " --workers 1"), 0);
   const std::string short_manifest = manifest("tasks.toml", "tasks", 1000);
   ASSERT_EQ(sh(bin + " sweep " + short_manifest + " --task packing:0"), 0);
