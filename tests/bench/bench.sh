@@ -38,18 +38,23 @@ run() {  # name scenario extra-args...: the fastest of `repeats` runs is kept in
     "$(field "$work/$name" "['memory']['rss_bytes_per_particle']")"
 }
 ns() { field "$work/$1" "['ns_per_particle_step']"; }
+# ns per particle-step of one run of the bench scene with these extra arguments; with
+# PIN=N set, the run is pinned to core N.
+scene_ns() {
+  local pin=()
+  [ -n "${PIN:-}" ] && pin=(taskset -c "$PIN")
+  "${pin[@]}" "$bin" run "$root/scenarios/bench/periodic_lammps.toml" --initial "$pack" --out "$work/pair.try" \
+    --force --quiet --steps "$steps" "$@" >/dev/null 2>&1
+  field "$work/pair.try" "['ns_per_particle_step']"
+  rm -rf "$work/pair.try"
+}
 # Two settings of the bench scene, alternated run by run, so that a slow spell of the VM
 # (which can last minutes) falls on both: prints ns(a) / ns(b) of one such pair. The
 # medians of these ratios are reported beside the ratios of the fastest runs.
 pair_ratio() {  # extra arguments of run a, then of run b (each one word-split string)
-  local base=(--initial "$pack" --out "$work/pair.try" --force --quiet --steps "$steps")
+  local a b
   # shellcheck disable=SC2086
-  "$bin" run "$root/scenarios/bench/periodic_lammps.toml" "${base[@]}" $1 >/dev/null 2>&1
-  local a; a=$(field "$work/pair.try" "['ns_per_particle_step']")
-  # shellcheck disable=SC2086
-  "$bin" run "$root/scenarios/bench/periodic_lammps.toml" "${base[@]}" $2 >/dev/null 2>&1
-  local b; b=$(field "$work/pair.try" "['ns_per_particle_step']")
-  rm -rf "$work/pair.try"
+  a=$(scene_ns $1); b=$(scene_ns $2)
   awk "BEGIN {printf \"%.4f\", $a / $b}"
 }
 # One thread on each core in turn, then two threads: ns of the faster one-thread run over
@@ -57,16 +62,12 @@ pair_ratio() {  # extra arguments of run a, then of run b (each one word-split s
 # slower for minutes), and an unpinned one-thread run lands on either, which makes a plain
 # one/two pair read anything from 1.5 to 2.2.
 thread_ratio() {
-  local base=(--initial "$pack" --out "$work/pair.try" --force --quiet --steps "$steps")
-  local best=""
+  local best="" t b
   for cpu in 0 1; do
-    taskset -c "$cpu" "$bin" run "$root/scenarios/bench/periodic_lammps.toml" "${base[@]}" --threads 1 >/dev/null 2>&1
-    local t; t=$(field "$work/pair.try" "['ns_per_particle_step']")
+    t=$(PIN=$cpu scene_ns --threads 1)
     if [ -z "$best" ] || awk "BEGIN {exit !($t < $best)}"; then best=$t; fi
   done
-  "$bin" run "$root/scenarios/bench/periodic_lammps.toml" "${base[@]}" --threads 2 >/dev/null 2>&1
-  local b; b=$(field "$work/pair.try" "['ns_per_particle_step']")
-  rm -rf "$work/pair.try"
+  b=$(scene_ns --threads 2)
   awk "BEGIN {printf \"%.4f\", $best / $b}"
 }
 alternated_pairs() {
