@@ -51,12 +51,12 @@ target_compile_definitions(dragsim_engine PRIVATE DRAGSIM_AVX2_KERNEL=${DRAGSIM_
 add_subdirectory(checkpoint)
 add_subdirectory(replay)
 
-file(GLOB SCENARIO_SOURCES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/tools/src/*.cpp)
-list(FILTER SCENARIO_SOURCES EXCLUDE REGEX "main\\.cpp$")
-add_library(dragsim_app STATIC ${SCENARIO_SOURCES})
-target_compile_definitions(dragsim_app PRIVATE DRAGSIM_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
-target_link_libraries(dragsim_app PUBLIC Eigen3::Eigen dragsim_engine dragsim_checkpoint dragsim_replay
-                      tomlplusplus::tomlplusplus
+# The commands that start runs or summarise many (CLI, run driver, sweep, fit, export):
+# tools -> replay -> checkpoint -> engine, each a library that links only downward.
+file(GLOB TOOLS_SOURCES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/tools/src/*.cpp)
+list(FILTER TOOLS_SOURCES EXCLUDE REGEX "main\\.cpp$")
+add_library(dragsim_app STATIC ${TOOLS_SOURCES})
+target_link_libraries(dragsim_app PUBLIC Eigen3::Eigen dragsim_replay tomlplusplus::tomlplusplus
                       nlohmann_json::nlohmann_json)
 
 add_executable(dragsim tools/src/main.cpp)

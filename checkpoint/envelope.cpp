@@ -17,6 +17,8 @@
 #include <vector>
 
 #include "checkpoint/checkpoint.hpp"
+#include "checkpoint/atomic_file.hpp"
+#include "checkpoint/errors.hpp"
 
 namespace dragsim {
 namespace {
@@ -211,32 +213,11 @@ void seal(std::vector<unsigned char>& image) {
 }
 
 std::uint64_t write_durably(const std::string& path, const std::vector<unsigned char>& image) {
-  const std::string tmp = path + ".tmp";
   try {
-    Fd f;
-    f.fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
-    if (f.fd < 0) fail_errno("cannot create", tmp);
-    for (std::size_t done = 0; done < image.size();) {
-      const ssize_t n = ::write(f.fd, image.data() + done, image.size() - done);
-      if (n < 0 && errno == EINTR) continue;
-      if (n <= 0) fail_errno("cannot write", tmp);  // ENOSPC, EFBIG, EIO, ...
-      done += static_cast<std::size_t>(n);
-    }
-    if (::fsync(f.fd) != 0) fail_errno("cannot fsync", tmp);
-    const int fd = f.fd;
-    f.fd = -1;
-    if (::close(fd) != 0) fail_errno("cannot close", tmp);  // NFS reports write errors here
-    if (::rename(tmp.c_str(), path.c_str()) != 0) fail_errno("cannot rename " + tmp + " to", path);
-  } catch (...) {
-    ::unlink(tmp.c_str());  // no partial file survives a failure
-    throw;
+    write_file_atomically(path, image.data(), image.size());
+  } catch (const RunFailure& e) {
+    throw CheckpointError(e.what());
   }
-  // The rename is durable only once the folder is on disk too.
-  std::string dir = std::filesystem::path(path).parent_path().string();
-  if (dir.empty()) dir = ".";
-  Fd d;
-  d.fd = ::open(dir.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
-  if (d.fd < 0 || ::fsync(d.fd) != 0) fail_errno("cannot fsync the folder of", path);
   return image.size();
 }
 

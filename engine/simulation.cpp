@@ -727,6 +727,34 @@ void Simulation::force_chain(std::vector<ChainContact>& out) const {
   }
 }
 
+void Simulation::wall_contacts(std::vector<WallContact>& out) const {
+  out.clear();
+  if (!model_.has_walls()) return;
+  const std::uint32_t* offsets = contacts_.offsets.data();
+  const std::uint32_t* incident = contacts_.incident.data();
+  for (std::uint32_t i = 0; i < wall_touching_.size(); ++i) {
+    const std::uint8_t touching = wall_touching_[i] & 3u;
+    if (touching == 0) continue;
+    double fx = 0.0, fy = 0.0;  // the gather's pair sum, in its order
+    for (std::uint32_t e = offsets[i]; e < offsets[i + 1]; ++e) {
+      const std::uint32_t k = incident[e] >> 1;
+      const double sign = kSign[incident[e] & 1u];
+      fx += sign * pair_fx_[k];
+      fy += sign * pair_fy_[k];
+    }
+    double ex = 0.0, ey = 0.0;
+    for (const ExternalForce& f : external_)
+      if (f.body == i) {
+        ex += f.fx;
+        ey += f.fy;
+      }
+    const double wx = (bodies_.fx[i] - ex) - fx, wy = (bodies_.fy[i] - ey) - fy;
+    // A grain is far smaller than the gap, so it touches at most one wall at a time.
+    if (touching & 1u) out.push_back({i, kBottomWall, wy, -wx});  // n = +e_y, t = -e_x
+    if (touching & 2u) out.push_back({i, kTopWall, -wy, wx});     // n = -e_y, t = +e_x
+  }
+}
+
 // ---- Observables: reductions in a fixed order (bodies, or the blocks of 64 the step sums),
 // so they never depend on threads.
 

@@ -57,6 +57,11 @@ struct ChainContact {
   std::uint32_t first, second;
   double normal_force, tangential_force;  // along n (repulsive > 0) and t = e_z x n
 };
+// A body on a flat wall: n = +e_y at the bottom wall, -e_y at the top one; t = e_z x n.
+struct WallContact {
+  std::uint32_t body, wall;               // wall: kBottomWall or kTopWall
+  double normal_force, tangential_force;  // the wall's force on the body along n and t
+};
 
 // How a step ends. kick_pending leaves its second half-kick to the next step, which does it
 // in the same pass over the bodies as its own first half-kick: the same operations in the
@@ -147,6 +152,10 @@ class Simulation {
   // Every touching body pair with its forces (the force-chain network), canonical order.
   // Forces come from the last evaluation: a freshly restored engine has none until it steps.
   void force_chain(std::vector<ChainContact>& out) const;
+  // Every body touching a wall, with the wall's force from the last evaluation: the body's
+  // force less its pair forces (summed as the step sums them) and its constant forces, so
+  // exact to round-off. No step stores wall forces: only observers need them.
+  void wall_contacts(std::vector<WallContact>& out) const;
 
   // Bytes the engine holds in its arrays (bodies, contact list, buffers), by capacity.
   std::size_t memory_bytes() const;

@@ -11,10 +11,17 @@ endif()
 
 capnp_generate_cpp(EVENTS_CAPNP_SRCS EVENTS_CAPNP_HDRS events.capnp)
 
-add_library(dragsim_replay STATIC event_stream.cpp ${EVENTS_CAPNP_SRCS})
+# Rebuild any state of a finished run and measure it; never alter a run's files: the event
+# stream, replay to a step, audit, inspect, the observer pass and the analyses on it.
+# Links only downward (replay -> checkpoint -> engine).
+file(GLOB REPLAY_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cpp)
+add_library(dragsim_replay STATIC ${REPLAY_SOURCES} ${EVENTS_CAPNP_SRCS})
 # The generated header lands in the build tree as replay/events.capnp.h.
 target_include_directories(dragsim_replay PUBLIC ${CMAKE_SOURCE_DIR} ${CMAKE_BINARY_DIR})
-target_link_libraries(dragsim_replay PUBLIC CapnProto::capnp dragsim_zstd)
+# The plotting scripts (tools/*.py) are found from the source tree.
+target_compile_definitions(dragsim_replay PRIVATE DRAGSIM_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
+target_link_libraries(dragsim_replay PUBLIC dragsim_checkpoint CapnProto::capnp dragsim_zstd
+                      PRIVATE Eigen3::Eigen nlohmann_json::nlohmann_json)
 
 # CC=clang-14 CXX=clang++-14 cmake -B build-fuzz -DDRAGSIM_FUZZ=ON -DBUILD_TESTING=OFF, then
 # build-fuzz/replay/fuzz_event_stream -max_total_time=60 CORPUS_DIR

@@ -12,7 +12,7 @@
 #include <string>
 
 #include "engine/simulation.hpp"
-#include "tools/src/scenario.hpp"
+#include "checkpoint/scenario.hpp"
 #include "tools/src/scene_setup.hpp"
 
 using namespace dragsim;

@@ -12,7 +12,7 @@
 #include <vector>
 
 #include "engine/contact_list.hpp"
-#include "tools/src/replay_commands.hpp"
+#include "replay/replay.hpp"
 
 #include "tests/test_util.hpp"
 

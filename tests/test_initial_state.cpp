@@ -1,6 +1,7 @@
 // --initial: the LAMMPS data (atom_style sphere) and CSV readers, refusal of malformed files
 // naming the file, removal of grains overlapping the tracer (periodic x), and CLI runs
 // from an initial state.
+#include "checkpoint/errors.hpp"
 #include "tools/src/initial_state.hpp"
 
 #include <gtest/gtest.h>

@@ -14,7 +14,7 @@
 #include "engine/simulation.hpp"
 #include "replay/event_stream.hpp"
 #include "tools/src/initial_state.hpp"
-#include "tools/src/scenario.hpp"
+#include "checkpoint/scenario.hpp"
 
 #include "tests/test_util.hpp"
 

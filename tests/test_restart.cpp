@@ -18,7 +18,7 @@
 #include "checkpoint/checkpoint.hpp"
 #include "engine/simulation.hpp"
 #include "replay/event_stream.hpp"
-#include "tools/src/scenario.hpp"
+#include "checkpoint/scenario.hpp"
 #include "tools/src/scene_setup.hpp"
 
 #include "tests/test_util.hpp"

@@ -1,7 +1,7 @@
 // Scenario files: defaults (= scenarios/base.toml = MODEL.md), layered TOML with `extends`,
 // --set overrides typed by the schema, refusal of unknown keys and impossible values,
 // eta_n vs restitution, and the to_toml() round trip.
-#include "tools/src/scenario.hpp"
+#include "checkpoint/scenario.hpp"
 
 #include <gtest/gtest.h>
 #include <stdlib.h>

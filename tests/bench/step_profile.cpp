@@ -11,7 +11,7 @@
 #include <vector>
 
 #include "engine/simulation.hpp"
-#include "tools/src/scenario.hpp"
+#include "checkpoint/scenario.hpp"
 #include "tools/src/scene_setup.hpp"
 
 using namespace dragsim;

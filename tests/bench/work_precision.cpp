@@ -13,9 +13,9 @@
 
 #include "engine/restitution.hpp"
 #include "engine/simulation.hpp"
-#include "tools/src/scenario.hpp"
+#include "checkpoint/scenario.hpp"
 #include "tools/src/scene_setup.hpp"
-#include "tools/src/statistics.hpp"
+#include "replay/statistics.hpp"
 
 using namespace dragsim;
 using Clock = std::chrono::steady_clock;

@@ -1,3 +1,5 @@
+#include "checkpoint/errors.hpp"
+#include "checkpoint/atomic_file.hpp"
 #include "tools/src/drag_fit.hpp"
 
 #include <cmath>
@@ -13,8 +15,8 @@
 
 #include "engine/rng.hpp"
 #include "tools/src/initial_state.hpp"
-#include "tools/src/run_directory.hpp"
-#include "tools/src/statistics.hpp"
+#include "checkpoint/run_directory.hpp"
+#include "replay/statistics.hpp"
 
 namespace dragsim {
 namespace fs = std::filesystem;

@@ -1,4 +1,5 @@
 // Readers for --initial. Grain ids are assigned in file order; the engine re-sorts nothing.
+#include "checkpoint/errors.hpp"
 #include "tools/src/initial_state.hpp"
 
 #include <algorithm>

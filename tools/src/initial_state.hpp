@@ -1,15 +1,12 @@
 // Grain positions and diameters from outside: a LAMMPS data file (atom_style sphere) or a
 // CSV with columns x, y, diameter. Malformed input is refused with the file and line.
 #pragma once
-#include <stdexcept>
 #include <string>
 #include <vector>
 
-namespace dragsim {
+#include "checkpoint/errors.hpp"
 
-struct InputError : std::runtime_error {
-  using std::runtime_error::runtime_error;
-};
+namespace dragsim {
 
 struct GrainSet {
   std::vector<double> x, y, diameter;

@@ -9,17 +9,22 @@
 #endif
 
 #include "checkpoint/checkpoint.hpp"
+#include "checkpoint/errors.hpp"
+#include "checkpoint/scenario.hpp"
 #include "engine/packing.hpp"
+#include "replay/analyze.hpp"
+#include "replay/audit.hpp"
+#include "replay/chains.hpp"
 #include "replay/event_stream.hpp"
-#include "tools/src/initial_state.hpp"
+#include "replay/fields.hpp"
+#include "replay/inspect.hpp"
+#include "replay/replay.hpp"
+#include "replay/surface.hpp"
+#include "replay/surface_profile.hpp"
 #include "tools/src/drag_fit.hpp"
-#include "tools/src/fields.hpp"
-#include "tools/src/surface.hpp"
-#include "tools/src/sweep.hpp"
-#include "tools/src/interop.hpp"
-#include "tools/src/replay_commands.hpp"
+#include "tools/src/export.hpp"
 #include "tools/src/run_command.hpp"
-#include "tools/src/scenario.hpp"
+#include "tools/src/sweep.hpp"
 
 namespace {
 
@@ -130,13 +135,36 @@ int main(int argc, char** argv) {
 
   std::vector<std::string> surface_dirs;
   dragsim::SurfaceOptions surface;
+  std::string surface_profile;
   CLI::App* surface_cmd = app.add_subcommand("surface", "surface flow, separation angle and pressure round the tracer");
-  surface_cmd->add_option("dirs", surface_dirs, "run directories (several: an ensemble of seeds)")->required();
-  surface_cmd->add_option("--from", surface.from, "first step of the window")->required()->check(CLI::NonNegativeNumber);
-  surface_cmd->add_option("--to", surface.to, "last step of the window")->required()->check(CLI::NonNegativeNumber);
+  surface_cmd->add_option("dirs", surface_dirs, "run directories (several: an ensemble of seeds)");
+  CLI::Option* surface_from =
+      surface_cmd->add_option("--from", surface.from, "first step of the window")->check(CLI::NonNegativeNumber);
+  CLI::Option* surface_to =
+      surface_cmd->add_option("--to", surface.to, "last step of the window")->check(CLI::NonNegativeNumber);
+  surface_cmd->add_option("--profile", surface_profile,
+                          "fit theta0 to a given profile instead (CSV with columns theta_deg,count,u_theta)");
   surface_cmd->add_option("--every", surface.every, "steps between samples (default 100)")->check(CLI::PositiveNumber);
   surface_cmd->add_option("--bins", surface.bins, "theta bins over [0, pi] (default 36)");
   surface_cmd->add_option("--out", surface.out, "output stem (default DIR/surface/surface_FROM_TO)");
+
+  std::vector<std::string> analyze_dirs;
+  dragsim::AnalyzeOptions analyze;
+  CLI::App* analyze_cmd =
+      app.add_subcommand("analyze", "one replay pass over a window for fields, surface flow and force chains");
+  analyze_cmd->add_option("dirs", analyze_dirs, "run directories (several: an ensemble of seeds)")->required();
+  analyze_cmd->add_option("--from", analyze.from, "first step of the window")->required()->check(CLI::NonNegativeNumber);
+  analyze_cmd->add_option("--to", analyze.to, "last step of the window")->required()->check(CLI::NonNegativeNumber);
+  analyze_cmd->add_option("--every", analyze.every, "steps between samples (default 100)")->check(CLI::PositiveNumber);
+  analyze_cmd->add_flag("--fields", analyze.fields, "fields in the tracer frame (as dragsim fields)");
+  analyze_cmd->add_flag("--surface", analyze.surface, "surface flow and pressure (as dragsim surface)");
+  analyze_cmd->add_option("--chains-every", analyze.chains_every, "force chains every M steps from --from (as dragsim chains)")
+      ->check(CLI::PositiveNumber);
+  analyze_cmd->add_option("--bin", analyze.bin, "fields: bin side in d (default 2)");
+  analyze_cmd->add_option("--half-width", analyze.half_width, "fields: the grid spans +-this (default 25)");
+  analyze_cmd->add_option("--bins", analyze.bins, "surface: theta bins over [0, pi] (default 36)");
+  analyze_cmd->add_option("--surface-out", analyze.surface_out, "surface: output stem");
+  analyze_cmd->add_option("--threads", analyze.threads, "threads")->check(CLI::PositiveNumber);
 
   std::vector<std::string> fit_dirs;
   std::string fit_out = "drag_fit";
@@ -171,7 +199,7 @@ int main(int argc, char** argv) {
     return code == 0 ? 0 : 2;
   }
   try {
-    choose_wait_policy(std::max({run.threads, resume.threads, branch.threads, tool_threads}));
+    choose_wait_policy(std::max({run.threads, resume.threads, branch.threads, tool_threads, analyze.threads, fields.threads}));
     if (*run_cmd) return dragsim::run_command(run);
     if (*resume_cmd) return dragsim::resume_command(resume);
     if (*branch_cmd) return dragsim::branch_command(branch);
@@ -181,7 +209,17 @@ int main(int argc, char** argv) {
     if (*export_cmd) return dragsim::export_command(export_source, export_step, export_out, export_format);
     if (*chains_cmd) return dragsim::chains_command(chains_dir, chains_step, tool_threads);
     if (*fields_cmd) return dragsim::fields_command(fields_dirs, fields);
-    if (*surface_cmd) return dragsim::surface_command(surface_dirs, surface);
+    if (*surface_cmd) {
+      if (!surface_profile.empty()) {
+        if (!surface_dirs.empty() || surface_from->count() || surface_to->count())
+          throw dragsim::InputError("surface --profile FILE fits a given profile: give no run directory or window");
+        return dragsim::surface_profile_command(surface_profile, surface.out);
+      }
+      if (surface_dirs.empty() || !surface_from->count() || !surface_to->count())
+        throw dragsim::InputError("surface: give run directories with --from and --to (or --profile FILE.csv)");
+      return dragsim::surface_command(surface_dirs, surface);
+    }
+    if (*analyze_cmd) return dragsim::analyze_command(analyze_dirs, analyze);
     if (*fit_cmd) return dragsim::fit_command(fit_dirs, fit_out, fit_low, fit_high);
     if (*sweep_cmd) return dragsim::sweep_command(sweep);
     if (*collect_cmd) return dragsim::sweep_command(collect);

@@ -1,5 +1,7 @@
 // run, resume and branch: set a run directory up, build or restore the engine, and hand
 // it to drive_run.
+#include "checkpoint/errors.hpp"
+#include "checkpoint/atomic_file.hpp"
 #include "tools/src/run_command.hpp"
 
 #include <algorithm>
@@ -9,9 +11,11 @@
 #include <sstream>
 
 #include "checkpoint/checkpoint.hpp"
+#include "checkpoint/digest_text.hpp"
+#include "checkpoint/restore.hpp"
 #include "engine/simulation.hpp"
 #include "tools/src/initial_state.hpp"
-#include "tools/src/replay_commands.hpp"
+#include "replay/replay.hpp"
 #include "tools/src/run_driver.hpp"
 #include "tools/src/scene_setup.hpp"
 #include "tools/src/summary.hpp"
@@ -130,8 +134,7 @@ int run_command(const RunOptions& options) {
 // an editable copy), with the output settings and thread count of the file or command.
 Scenario resumed_scenario(const Checkpoint& ckpt, const Scenario& file, const fs::path& file_path,
                           const fs::path& ckpt_path) {
-  Scenario stored;
-  stored.apply_text(ckpt.meta.scenario_toml, ckpt_path.string() + " (stored scenario)");
+  Scenario stored = stored_scenario(ckpt, ckpt_path.string());
   for (const std::string& key : Scenario::keys()) {
     // Output settings and speed knobs may change; the event stream must stay one stream.
     const bool free_to_change = (key.rfind("output.", 0) == 0 && key != "output.events") || key == "run.threads" ||
@@ -178,9 +181,9 @@ int resume_command(const ResumeOptions& options) {
     const std::uint64_t digest = ckpt.meta.state_digest, events_offset = ckpt.meta.events_offset;
     std::optional<Simulation> restored;
     try {
-      restored.emplace(Simulation::restore(scenario.model(), std::move(ckpt.state), ckpt.meta.has_tracer, threads));
-    } catch (const std::invalid_argument& e) {
-      skip(std::string("it does not restore: ") + e.what());
+      restored.emplace(restore_simulation(std::move(ckpt), scenario.model(), threads, path.string()));
+    } catch (const CheckpointError& e) {
+      skip(e.what());
       continue;
     }
     Simulation& sim = *restored;
@@ -227,8 +230,7 @@ int resume_command(const ResumeOptions& options) {
 
 int branch_command(const BranchOptions& options) {
   Checkpoint ckpt = read_checkpoint_or_input_error(options.checkpoint);
-  Scenario saved;
-  saved.apply_text(ckpt.meta.scenario_toml, options.checkpoint + " (stored scenario)");
+  const Scenario saved = stored_scenario(ckpt, options.checkpoint);
   Scenario scenario = saved;
   scenario.apply_overrides(options.overrides);
   for (const char* key : kFixedByState)
@@ -255,8 +257,8 @@ int branch_command(const BranchOptions& options) {
   dir.write_record(record);
   say("branching from " + record.branched_from + " at step " + std::to_string(ckpt.meta.step) + " (digest " +
       record.branched_digest + ") for " + std::to_string(steps) + " steps");
-  Simulation sim = Simulation::restore(model, std::move(ckpt.state), ckpt.meta.has_tracer,
-                                       static_cast<int>(scenario.integer("run.threads")));
+  Simulation sim = restore_simulation(std::move(ckpt), model, static_cast<int>(scenario.integer("run.threads")),
+                                      options.checkpoint);
   return drive_run(sim, scenario, dir, record, DriverOptions{options.quiet, true, 0, true}, say);
 }
 

@@ -1,7 +1,6 @@
 // The run-directory commands: `run` (a new run), `resume` (continue from the last good
 // checkpoint) and `branch` (a new run from any checkpoint with changed parameters).
 #pragma once
-#include <stdexcept>
 #include <string>
 #include <vector>
 
@@ -33,11 +32,6 @@ struct BranchOptions {
   std::vector<std::string> overrides;
   bool force = false;
   bool quiet = false;
-};
-
-// A failure while running (exit code 1), as opposed to bad input (exit code 2).
-struct RunFailure : std::runtime_error {
-  using std::runtime_error::runtime_error;
 };
 
 // Each returns the exit code. Bad input throws ScenarioError, InputError or PackingError.

@@ -1,5 +1,7 @@
 // The stepping loop of run, resume and branch. Order inside a step never depends on what
 // is written: the engine steps, then observers read it.
+#include "checkpoint/errors.hpp"
+#include "checkpoint/digest_text.hpp"
 #include "tools/src/run_driver.hpp"
 
 #include <unistd.h>
@@ -294,12 +296,6 @@ class Outputs {
 };
 
 }  // namespace
-
-std::string hex_digest(std::uint64_t v) {
-  std::ostringstream s;
-  s << std::hex << std::setw(16) << std::setfill('0') << v;
-  return s.str();
-}
 
 Logger::Logger(const fs::path& path) : path_(path) {}
 

@@ -7,8 +7,8 @@
 #include <string>
 
 #include "engine/simulation.hpp"
-#include "tools/src/run_directory.hpp"
-#include "tools/src/scenario.hpp"
+#include "checkpoint/run_directory.hpp"
+#include "checkpoint/scenario.hpp"
 
 namespace dragsim {
 
@@ -33,8 +33,5 @@ class Logger {
 // (after writing a checkpoint). Throws RunFailure on a blow-up or an I/O failure.
 int drive_run(Simulation& sim, const Scenario& scenario, const RunDirectory& dir, const RunRecord& record,
               const DriverOptions& options, Logger& say);
-
-// Cuts and checks the hex digest text used in files and messages.
-std::string hex_digest(std::uint64_t v);
 
 }  // namespace dragsim

@@ -1,3 +1,4 @@
+#include "checkpoint/errors.hpp"
 #include "tools/src/scene_setup.hpp"
 
 #include <omp.h>

@@ -4,7 +4,7 @@
 #include <string>
 
 #include "engine/bodies.hpp"
-#include "tools/src/scenario.hpp"
+#include "checkpoint/scenario.hpp"
 
 namespace dragsim {
 

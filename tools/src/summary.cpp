@@ -1,3 +1,5 @@
+#include "checkpoint/atomic_file.hpp"
+#include "checkpoint/digest_text.hpp"
 #include "tools/src/summary.hpp"
 
 #include <malloc.h>
@@ -12,7 +14,7 @@
 #include "tools/src/perfect_fluid.hpp"
 #include "tools/src/run_driver.hpp"
 #include "tools/src/scene_setup.hpp"
-#include "tools/src/statistics.hpp"
+#include "replay/statistics.hpp"
 #include "tools/src/tracer_log.hpp"
 
 namespace dragsim {

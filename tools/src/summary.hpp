@@ -4,8 +4,8 @@
 #include <string>
 
 #include "engine/simulation.hpp"
-#include "tools/src/run_directory.hpp"
-#include "tools/src/scenario.hpp"
+#include "checkpoint/run_directory.hpp"
+#include "checkpoint/scenario.hpp"
 
 namespace dragsim {
 

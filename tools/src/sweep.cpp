@@ -1,6 +1,9 @@
 // The sweep driver. Runs are separate `dragsim` processes (this binary), so a crash or a
 // refusal in one point never takes the others down, and the table is the same whatever
 // order the pool finishes in: it is built from the run directories, sorted by grid point.
+#include "checkpoint/errors.hpp"
+#include "checkpoint/atomic_file.hpp"
+#include "replay/subprocess.hpp"
 #include "tools/src/sweep.hpp"
 
 #include <fcntl.h>
@@ -22,8 +25,8 @@
 
 #include "tools/src/initial_state.hpp"
 #include "tools/src/run_command.hpp"
-#include "tools/src/run_directory.hpp"
-#include "tools/src/scenario.hpp"
+#include "checkpoint/run_directory.hpp"
+#include "checkpoint/scenario.hpp"
 
 namespace dragsim {
 namespace fs = std::filesystem;

@@ -1,3 +1,5 @@
+#include "checkpoint/errors.hpp"
+#include "checkpoint/atomic_file.hpp"
 #include "tools/src/tracer_log.hpp"
 
 #include <unistd.h>
@@ -9,7 +11,7 @@
 #include <sstream>
 
 #include "tools/src/run_command.hpp"
-#include "tools/src/run_directory.hpp"
+#include "checkpoint/run_directory.hpp"
 
 namespace dragsim {
 

@@ -1,8 +1,8 @@
-#include "tools/src/h5_dataset.hpp"
+#include "replay/h5_dataset.hpp"
 
 #include <vector>
 
-#include "tools/src/run_command.hpp"
+#include "checkpoint/errors.hpp"
 
 namespace dragsim {
 

@@ -1,6 +1,6 @@
 // The scenario schema and its TOML reader. The schema table below is the single list of
 // keys: defaults, types, bounds and a one-line meaning each (written into resolved files).
-#include "tools/src/scenario.hpp"
+#include "checkpoint/scenario.hpp"
 
 #include <charconv>
 #include <cmath>

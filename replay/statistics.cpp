@@ -1,4 +1,4 @@
-#include "tools/src/statistics.hpp"
+#include "replay/statistics.hpp"
 
 #include <cmath>
 

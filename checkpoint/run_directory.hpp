@@ -3,8 +3,6 @@
 //   checkpoints/   step_<12 digits>.h5    events/    events.dse (one stream)
 //   tracer.csv     samples                summary.json, log.txt
 #pragma once
-#include <sys/types.h>
-
 #include <filesystem>
 #include <nlohmann/json.hpp>
 #include <string>
@@ -43,14 +41,5 @@ class RunDirectory {
  private:
   std::filesystem::path root_;
 };
-
-// Writes text to path via a temporary file, fsync and rename (throws RunFailure).
-void write_file_atomically(const std::filesystem::path& path, const std::string& text);
-
-// Runs a program with these arguments (no shell, so paths are never interpreted), output
-// discarded; returns its exit status, or -1 when it could not start.
-int run_program(const std::vector<std::string>& argv);
-// The same without waiting: the child's pid, or -1 when it could not start.
-pid_t spawn_program(const std::vector<std::string>& argv);
 
 }  // namespace dragsim

@@ -1,0 +1,15 @@
+// A state digest as the 16 hex digits that files and messages show.
+#pragma once
+#include <cstdint>
+#include <cstdio>
+#include <string>
+
+namespace dragsim {
+
+inline std::string hex_digest(std::uint64_t v) {
+  char text[17];
+  std::snprintf(text, sizeof text, "%016llx", static_cast<unsigned long long>(v));
+  return text;
+}
+
+}  // namespace dragsim

@@ -1,0 +1,43 @@
+#include "replay/observer.hpp"
+
+#include <algorithm>
+
+#include "checkpoint/errors.hpp"
+#include "replay/replay.hpp"
+
+namespace dragsim {
+
+long SampleSteps::next(long now) const {
+  const long step = now <= from ? from : from + (now - from + every - 1) / every * every;
+  return step <= to ? step : kNoStep;
+}
+
+long replay_pass(const std::vector<std::string>& dirs, long from, long to, int threads,
+                 const std::vector<Observer*>& observers) {
+  if (dirs.empty()) throw InputError("give at least one run directory");
+  if (to < from) throw InputError("need --to >= --from");
+  long stepped = 0;
+  auto next_wanted = [&](long now) {
+    long next = kNoStep;
+    for (const Observer* o : observers) next = std::min(next, o->next_step(now));
+    return next;
+  };
+  for (const std::string& dir : dirs) {
+    ReplayedState r = replay_to(dir, std::max(from, 1L), threads, true);
+    Simulation& sim = r.sim;
+    stepped += sim.step_count() - r.from_meta.step;
+    for (Observer* o : observers) o->begin_run(dir, sim, r.from_path);
+    for (long step = next_wanted(sim.step_count()); step <= to; step = next_wanted(step + 1)) {
+      if (step > sim.step_count()) {
+        stepped += step - sim.step_count();
+        sim.advance(step - sim.step_count());
+      }
+      for (Observer* o : observers)
+        if (o->next_step(step) == step) o->observe(dir, sim);
+    }
+    for (Observer* o : observers) o->end_run(dir);
+  }
+  return stepped;
+}
+
+}  // namespace dragsim
