@@ -1,11 +1,14 @@
 #include "replay/observer.hpp"
 
 #include <algorithm>
+#include <filesystem>
 
 #include "checkpoint/errors.hpp"
+#include "checkpoint/run_directory.hpp"
 #include "replay/replay.hpp"
 
 namespace dragsim {
+namespace fs = std::filesystem;
 
 long SampleSteps::next(long now) const {
   const long step = now <= from ? from : from + (now - from + every - 1) / every * every;
@@ -23,6 +26,11 @@ long replay_pass(const std::vector<std::string>& dirs, long from, long to, int t
     return next;
   };
   for (const std::string& dir : dirs) {
+    // Only steps the run had: a window past its end would invent a trajectory.
+    const RunDirectory run(dir);
+    if (fs::exists(run.record()) && to > run.read_record().target_step)
+      throw InputError("the window ends at step " + std::to_string(to) + ", beyond the run's last step " +
+                       std::to_string(run.read_record().target_step) + " (" + run.record().string() + ")");
     ReplayedState r = replay_to(dir, std::max(from, 1L), threads, true);
     Simulation& sim = r.sim;
     stepped += sim.step_count() - r.from_meta.step;
