@@ -192,6 +192,7 @@ void SurfaceObserver::write(const std::string& first_dir) const {
   j["tracer_speed_mean"] = m.speed;
   j["theta0_deg"] = fit.theta0 * 180.0 / M_PI;
   j["theta0_stderr_deg"] = number(theta0_err * 180.0 / M_PI);
+  j["theta0_lowest_deg"] = fit.theta0_lowest * 180.0 / M_PI;  // below theta0 only empty bins: any fits
   j["amplitude"] = fit.amplitude;
   j["amplitude_over_speed"] = fit.amplitude / m.speed;
   j["bootstrap"] = single_run_ ? "200 resamples of ten consecutive time blocks of the one run"
