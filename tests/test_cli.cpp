@@ -120,10 +120,10 @@ TEST_F(CliRun, WritesAllOutputs) {
   EXPECT_CONTAINS(slurp(*reference_ / "log.txt"), "done: step 200 (200 steps");
 }
 
-// summary.json carries every documented field. phi is 392 grains' area over 30 x 20 (0.7594,
-// within 0.005 of the target 0.76: N is rounded to an even count); the free-area phi is the
-// same area over lx ly - pi D^2/4 (closed form, 1e-12 relative); small-small restitution at
-// eta_n 0.75 is MODEL.md's 0.140 (3 significant figures: 1e-3).
+// summary.json carries every documented field, each checked against what it must be.
+// phi is 392 grains (196 of d = 1, 196 of d = 1.4) over 30 x 20, known exactly (1e-12
+// relative: only the sum's rounding); the free-area phi is the same area over lx ly - pi D^2/4;
+// small-small restitution at eta_n 0.75 is MODEL.md's 0.140 (3 significant figures: 1e-3).
 TEST_F(CliRun, SummaryHasDocumentedFields) {
   const Json s = summary_of(*reference_);
   EXPECT_EQ(s.at("steps").get<long>(), 200);
@@ -131,21 +131,55 @@ TEST_F(CliRun, SummaryHasDocumentedFields) {
   EXPECT_EQ(grains, 392);
   EXPECT_EQ(s.at("particles").get<long>(), grains + 1);
   const double phi = s.at("phi").get<double>();
-  EXPECT_NEAR(phi, 0.76, 5e-3);
-  const double box = 30.0 * 20.0, tracer = M_PI * 4.0;
+  const double grain_area = 196 * M_PI / 4.0 * (1.0 + 1.4 * 1.4), box = 30.0 * 20.0, tracer = M_PI * 4.0;
+  EXPECT_NEAR(phi, grain_area / box, 1e-12 * phi);
   EXPECT_NEAR(s.at("phi_free_area").get<double>(), phi * box / (box - tracer), 1e-12 * phi);
   const std::string digest = s.at("state_digest").get<std::string>();
   EXPECT_EQ(digest.size(), 16u);
   EXPECT_EQ(digest.find_first_not_of("0123456789abcdef"), std::string::npos) << digest;
+
   const Json& t = s.at("tracer");
-  for (const char* k : {"V_mean", "V_rel_mean", "V_stderr", "F_drag_mean"})
-    EXPECT_TRUE(t.contains(k) && (t.at(k).is_number() || t.at(k).is_null())) << k;
-  EXPECT_TRUE(t.at("V_mean").is_number());
-  EXPECT_TRUE(t.at("F_drag_mean").is_number());
-  EXPECT_TRUE(s.at("momentum_balance").is_object());
-  EXPECT_TRUE(s.at("momentum_balance").contains("residual_x"));
+  for (const char* k : {"V_mean", "V_rel_mean", "F_drag_mean"}) EXPECT_TRUE(t.at(k).is_number()) << k;
+  EXPECT_DOUBLE_EQ(t.at("F_ex").get<double>(), 0.5);
+  // The steady window: MSER-5 cuts at most half of the 21 samples, and what is left (11 here)
+  // is too short for 16 blocks of two, so every standard error is null and blocks is 0.
+  const Json& w = t.at("steady_window");
+  EXPECT_EQ(w.at("last_step").get<long>(), 200);
+  const long first = w.at("first_step").get<long>();
+  EXPECT_TRUE(first >= 0 && first <= 100 && first % 10 == 0) << first;
+  EXPECT_EQ(w.at("samples").get<long>(), (200 - first) / 10 + 1);
+  EXPECT_EQ(w.at("blocks").get<long>(), 0);
+  for (const char* k : {"V_stderr", "V_rel_stderr", "F_drag_stderr"}) EXPECT_TRUE(t.at(k).is_null()) << k;
+  // The tracer moves from the first steps at F_ex = 0.5: never at rest.
+  EXPECT_EQ(t.at("motion").get<std::string>(), "flowing");
+  EXPECT_EQ(t.at("resting_fraction").get<double>(), 0.0);
+
+  // The perfect fluid: MODEL.md's formula at the number-weighted grain-tracer e and the
+  // paper's 70 degrees (frictional grains), F / (phi V^2) = ((3+2e)/2 - 2/3 sin^2) sin D 4/pi.
+  const Json& pf = s.at("perfect_fluid");
+  const double e = s.at("effective_restitution").at("grain_tracer_number_weighted").get<double>();
+  EXPECT_EQ(pf.at("e_used").get<double>(), e);
+  EXPECT_EQ(pf.at("theta0_deg").get<double>(), 70.0);
+  const double sn = std::sin(70.0 * M_PI / 180.0);
+  EXPECT_NEAR(pf.at("F_over_phi_per_V2").get<double>(), ((3 + 2 * e) / 2 - 2.0 / 3.0 * sn * sn) * sn * 4.0 * 4.0 / M_PI,
+              1e-12);
+  // The momentum balance: residual = F_ex + walls + plate, to round-off; this short run
+  // accelerates, and the flag says so.
+  const Json& mb = s.at("momentum_balance");
+  EXPECT_EQ(mb.at("F_ex").get<double>(), -0.5);
+  EXPECT_NEAR(mb.at("residual_x").get<double>(),
+              -0.5 + mb.at("wall_tangential_x").get<double>() + mb.at("plate_friction_x").get<double>(), 1e-15);
+  EXPECT_EQ(mb.at("flag").get<std::string>().rfind("not steady", 0), 0u) << mb.at("flag");
   EXPECT_NEAR(s.at("effective_restitution").at("small_small").get<double>(), 0.140, 1e-3);
+
+  const std::string kernel = s.at("pair_kernel").get<std::string>();
+  EXPECT_TRUE(kernel == "avx2" || kernel == "scalar") << kernel;
   EXPECT_GT(s.at("ns_per_particle_step").get<double>(), 0.0);
+  const Json& m = s.at("memory");
+  EXPECT_GT(m.at("rss_bytes").get<double>(), 0.0);
+  // The engine's arrays: a few hundred bytes per particle (266 measured on the bench scene).
+  const double engine = m.at("engine_bytes_per_particle").get<double>();
+  EXPECT_TRUE(engine > 100.0 && engine < 1000.0) << engine;
 }
 
 // The written scenario.toml is complete: re-running it (no --set, no --steps) gives the same digest.
@@ -243,6 +277,23 @@ TEST_F(CliErrors, UsageErrors) {
   EXPECT_EQ(dragsim({"run", kDemo}, scratch).code, 2);
   EXPECT_EQ(dragsim({}, scratch).code, 2);
   EXPECT_EQ(dragsim({"frobnicate"}, scratch).code, 2);
+}
+
+// Out-of-range counts name the option and the bound, not CLI11's 300-digit double range.
+TEST_F(CliErrors, CountsOutOfRangeSayTheBound) {
+  const Result steps = dragsim({"run", kDemo, "--out", (scratch / "a").string(), "--steps", "-5"}, scratch);
+  EXPECT_EQ(steps.code, 2);
+  EXPECT_CONTAINS(steps.err, "--steps: must be >= 0 (got -5)");
+  const Result threads = dragsim({"run", kDemo, "--out", (scratch / "a").string(), "--threads", "0"}, scratch);
+  EXPECT_EQ(threads.code, 2);
+  EXPECT_CONTAINS(threads.err, "--threads: must be >= 1 (got 0)");
+  const Result step = dragsim({"replay", scratch.string(), "--step", "-1", "--out", "x.h5"}, scratch);
+  EXPECT_EQ(step.code, 2);
+  EXPECT_CONTAINS(step.err, "--step: must be >= 0 (got -1)");
+  const Result fraction = dragsim({"replay", scratch.string(), "--step", "1.5", "--out", "x.h5"}, scratch);
+  EXPECT_EQ(fraction.code, 2);
+  EXPECT_CONTAINS(fraction.err, "--step: must be a whole number (got 1.5)");
+  for (const Result* r : {&steps, &threads, &step, &fraction}) EXPECT_EQ(r->err.find("179769"), std::string::npos) << r->err;
 }
 
 // `dragsim run --help` exits 0 and documents --initial.

@@ -28,6 +28,26 @@
 
 namespace {
 
+// A whole number of at least `low`; CLI11's own range checks print their upper bound as a
+// 300-digit double ("Value -5 not in range 0.000000 to 179769..."). CLI11 puts the option's
+// name in front: "--steps: must be >= 0 (got -5)".
+CLI::Validator at_least(long low) {
+  return CLI::Validator(
+      [low](std::string& text) -> std::string {
+        std::size_t used = 0;
+        long value = 0;
+        try {
+          value = std::stol(text, &used);
+        } catch (const std::exception&) {
+          used = 0;
+        }
+        if (used == 0 || used != text.size()) return "must be a whole number (got " + text + ")";
+        if (value < low) return "must be >= " + std::to_string(low) + " (got " + text + ")";
+        return "";
+      },
+      ">= " + std::to_string(low));
+}
+
 // OpenMP's spinning barriers collapse when threads outnumber cores; wait passively then.
 // Set before the first parallel region; never changes results, only speed.
 void choose_wait_policy(int threads) {
@@ -61,8 +81,8 @@ int main(int argc, char** argv) {
   CLI::App* run_cmd = app.add_subcommand("run", "run a scenario into a new output directory");
   run_cmd->add_option("scenario", run.scenario_path, "scenario TOML file (see scenarios/base.toml)")->required();
   run_cmd->add_option("--out", run.out_dir, "output directory (must not exist unless --force)")->required();
-  run_cmd->add_option("--steps", run.steps, "number of steps (overrides run.steps)")->check(CLI::NonNegativeNumber);
-  run_cmd->add_option("--threads", run.threads, "threads; results are identical for any count")->check(CLI::PositiveNumber);
+  run_cmd->add_option("--steps", run.steps, "number of steps (overrides run.steps)")->check(at_least(0));
+  run_cmd->add_option("--threads", run.threads, "threads; results are identical for any count")->check(at_least(1));
   run_cmd->add_option("--set", run.overrides, "override a key: section.key=value (repeatable)");
   run_cmd->add_option("--initial", run.initial_file,
                       "start from grains in FILE (LAMMPS data file, atom_style sphere, or CSV with x,y,diameter) "
@@ -74,8 +94,8 @@ int main(int argc, char** argv) {
   CLI::App* resume_cmd = app.add_subcommand("resume", "continue a run from its last good checkpoint");
   resume_cmd->add_option("dir", resume.dir, "run directory")->required();
   resume_cmd->add_option("--steps", resume.steps, "run to this absolute step (default: the run's target)")
-      ->check(CLI::NonNegativeNumber);
-  resume_cmd->add_option("--threads", resume.threads, "threads")->check(CLI::PositiveNumber);
+      ->check(at_least(0));
+  resume_cmd->add_option("--threads", resume.threads, "threads")->check(at_least(1));
   resume_cmd->add_flag("--quiet", resume.quiet, "no progress line");
 
   dragsim::BranchOptions branch;
@@ -84,8 +104,8 @@ int main(int argc, char** argv) {
   branch_cmd->add_option("--out", branch.out_dir, "new run directory")->required();
   branch_cmd->add_option("--set", branch.overrides, "override a key: section.key=value (repeatable)");
   branch_cmd->add_option("--steps", branch.steps, "steps after the branch point (default run.steps)")
-      ->check(CLI::NonNegativeNumber);
-  branch_cmd->add_option("--threads", branch.threads, "threads")->check(CLI::PositiveNumber);
+      ->check(at_least(0));
+  branch_cmd->add_option("--threads", branch.threads, "threads")->check(at_least(1));
   branch_cmd->add_flag("--force", branch.force, "replace an existing output directory");
   branch_cmd->add_flag("--quiet", branch.quiet, "no progress line");
 
@@ -94,14 +114,14 @@ int main(int argc, char** argv) {
   int tool_threads = 1;
   CLI::App* replay_cmd = app.add_subcommand("replay", "rebuild the exact state at any step of a run");
   replay_cmd->add_option("dir", replay_dir, "run directory")->required();
-  replay_cmd->add_option("--step", replay_step, "the step to rebuild")->required()->check(CLI::NonNegativeNumber);
+  replay_cmd->add_option("--step", replay_step, "the step to rebuild")->required()->check(at_least(0));
   replay_cmd->add_option("--out", replay_out, "output HDF5 file (checkpoint format)")->required();
-  replay_cmd->add_option("--threads", tool_threads, "threads")->check(CLI::PositiveNumber);
+  replay_cmd->add_option("--threads", tool_threads, "threads")->check(at_least(1));
 
   std::string audit_dir;
   CLI::App* audit_cmd = app.add_subcommand("audit", "re-run every checkpoint interval and compare digests");
   audit_cmd->add_option("dir", audit_dir, "run directory")->required();
-  audit_cmd->add_option("--threads", tool_threads, "threads")->check(CLI::PositiveNumber);
+  audit_cmd->add_option("--threads", tool_threads, "threads")->check(at_least(1));
 
   std::string inspect_path;
   CLI::App* inspect_cmd = app.add_subcommand("inspect", "show what a checkpoint or event stream holds");
@@ -111,7 +131,7 @@ int main(int argc, char** argv) {
   long export_step = -1;
   CLI::App* export_cmd = app.add_subcommand("export", "write a state as a LAMMPS data file, CSV or VTK");
   export_cmd->add_option("source", export_source, "a checkpoint file, or a run directory with --step")->required();
-  export_cmd->add_option("--step", export_step, "replay the run directory to this step")->check(CLI::NonNegativeNumber);
+  export_cmd->add_option("--step", export_step, "replay the run directory to this step")->check(at_least(0));
   export_cmd->add_option("--out", export_out, "output file (.data, .csv or .vtk)")->required();
   export_cmd->add_option("--format", export_format, "lammps, csv or vtk (default: from the extension)");
 
@@ -119,19 +139,19 @@ int main(int argc, char** argv) {
   long chains_step = 0;
   CLI::App* chains_cmd = app.add_subcommand("chains", "rebuild the contact network (force chains) at any step");
   chains_cmd->add_option("dir", chains_dir, "run directory")->required();
-  chains_cmd->add_option("--step", chains_step, "the step")->required()->check(CLI::NonNegativeNumber);
-  chains_cmd->add_option("--threads", tool_threads, "threads")->check(CLI::PositiveNumber);
+  chains_cmd->add_option("--step", chains_step, "the step")->required()->check(at_least(0));
+  chains_cmd->add_option("--threads", tool_threads, "threads")->check(at_least(1));
 
   std::vector<std::string> fields_dirs;
   dragsim::FieldOptions fields;
   CLI::App* fields_cmd = app.add_subcommand("fields", "fields in the tracer frame over a window, by replay");
   fields_cmd->add_option("dirs", fields_dirs, "run directories (several: an ensemble of seeds)")->required();
-  fields_cmd->add_option("--from", fields.from, "first step of the window")->required()->check(CLI::NonNegativeNumber);
-  fields_cmd->add_option("--to", fields.to, "last step of the window")->required()->check(CLI::NonNegativeNumber);
-  fields_cmd->add_option("--every", fields.every, "steps between samples (default 100)")->check(CLI::PositiveNumber);
+  fields_cmd->add_option("--from", fields.from, "first step of the window")->required()->check(at_least(0));
+  fields_cmd->add_option("--to", fields.to, "last step of the window")->required()->check(at_least(0));
+  fields_cmd->add_option("--every", fields.every, "steps between samples (default 100)")->check(at_least(1));
   fields_cmd->add_option("--bin", fields.bin, "bin side in d (default 2)");
   fields_cmd->add_option("--half-width", fields.half_width, "the grid spans +-this around the tracer (default 25)");
-  fields_cmd->add_option("--threads", fields.threads, "threads")->check(CLI::PositiveNumber);
+  fields_cmd->add_option("--threads", fields.threads, "threads")->check(at_least(1));
 
   std::vector<std::string> surface_dirs;
   dragsim::SurfaceOptions surface;
@@ -139,12 +159,12 @@ int main(int argc, char** argv) {
   CLI::App* surface_cmd = app.add_subcommand("surface", "surface flow, separation angle and pressure round the tracer");
   surface_cmd->add_option("dirs", surface_dirs, "run directories (several: an ensemble of seeds)");
   CLI::Option* surface_from =
-      surface_cmd->add_option("--from", surface.from, "first step of the window")->check(CLI::NonNegativeNumber);
+      surface_cmd->add_option("--from", surface.from, "first step of the window")->check(at_least(0));
   CLI::Option* surface_to =
-      surface_cmd->add_option("--to", surface.to, "last step of the window")->check(CLI::NonNegativeNumber);
+      surface_cmd->add_option("--to", surface.to, "last step of the window")->check(at_least(0));
   surface_cmd->add_option("--profile", surface_profile,
                           "fit theta0 to a given profile instead (CSV with columns theta_deg,count,u_theta)");
-  surface_cmd->add_option("--every", surface.every, "steps between samples (default 100)")->check(CLI::PositiveNumber);
+  surface_cmd->add_option("--every", surface.every, "steps between samples (default 100)")->check(at_least(1));
   surface_cmd->add_option("--bins", surface.bins, "theta bins over [0, pi] (default 36)");
   surface_cmd->add_option("--out", surface.out, "output stem (default DIR/surface/surface_FROM_TO)");
 
@@ -153,18 +173,18 @@ int main(int argc, char** argv) {
   CLI::App* analyze_cmd =
       app.add_subcommand("analyze", "one replay pass over a window for fields, surface flow and force chains");
   analyze_cmd->add_option("dirs", analyze_dirs, "run directories (several: an ensemble of seeds)")->required();
-  analyze_cmd->add_option("--from", analyze.from, "first step of the window")->required()->check(CLI::NonNegativeNumber);
-  analyze_cmd->add_option("--to", analyze.to, "last step of the window")->required()->check(CLI::NonNegativeNumber);
-  analyze_cmd->add_option("--every", analyze.every, "steps between samples (default 100)")->check(CLI::PositiveNumber);
+  analyze_cmd->add_option("--from", analyze.from, "first step of the window")->required()->check(at_least(0));
+  analyze_cmd->add_option("--to", analyze.to, "last step of the window")->required()->check(at_least(0));
+  analyze_cmd->add_option("--every", analyze.every, "steps between samples (default 100)")->check(at_least(1));
   analyze_cmd->add_flag("--fields", analyze.fields, "fields in the tracer frame (as dragsim fields)");
   analyze_cmd->add_flag("--surface", analyze.surface, "surface flow and pressure (as dragsim surface)");
   analyze_cmd->add_option("--chains-every", analyze.chains_every, "force chains every M steps from --from (as dragsim chains)")
-      ->check(CLI::PositiveNumber);
+      ->check(at_least(1));
   analyze_cmd->add_option("--bin", analyze.bin, "fields: bin side in d (default 2)");
   analyze_cmd->add_option("--half-width", analyze.half_width, "fields: the grid spans +-this (default 25)");
   analyze_cmd->add_option("--bins", analyze.bins, "surface: theta bins over [0, pi] (default 36)");
   analyze_cmd->add_option("--surface-out", analyze.surface_out, "surface: output stem");
-  analyze_cmd->add_option("--threads", analyze.threads, "threads")->check(CLI::PositiveNumber);
+  analyze_cmd->add_option("--threads", analyze.threads, "threads")->check(at_least(1));
 
   std::vector<std::string> fit_dirs;
   std::string fit_out = "drag_fit";
@@ -178,7 +198,7 @@ int main(int argc, char** argv) {
   dragsim::SweepOptions sweep;
   CLI::App* sweep_cmd = app.add_subcommand("sweep", "run phi x F_ex x seed (x friction) from a manifest, resumable");
   sweep_cmd->add_option("manifest", sweep.manifest, "sweep manifest TOML (see tools/src/sweep.hpp)")->required();
-  sweep_cmd->add_option("--workers", sweep.workers, "runs at a time (default 2)")->check(CLI::PositiveNumber);
+  sweep_cmd->add_option("--workers", sweep.workers, "runs at a time (default 2)")->check(at_least(1));
   sweep_cmd->add_option("--emit-slurm", sweep.emit_slurm, "write a script that submits the sweep as Slurm job arrays");
   sweep_cmd->add_option("--task", sweep.task, "run one job of the sweep (packing:K or point:K; for array tasks)");
   dragsim::SweepOptions collect;
