@@ -29,8 +29,8 @@ target_link_libraries(dragsim_work_precision PRIVATE dragsim_app)
 add_executable(dragsim_step_profile ${CMAKE_CURRENT_SOURCE_DIR}/bench/step_profile.cpp)
 target_link_libraries(dragsim_step_profile PRIVATE dragsim_app)
 
-# A sweep through a real single-node Slurm (root, slurm-wlm and munge); skipped with a notice
-# (exit 77) where those are missing.
+# A sweep through a real single-node Slurm (root, slurm-wlm and munge, which tools/setup.sh
+# installs); skipped with a notice (exit 77) only when not root, failed when Slurm is broken.
 add_test(NAME SlurmSweepEqualsLocalSweep
          COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/slurm/test_slurm.sh $<TARGET_FILE:dragsim> ${CMAKE_SOURCE_DIR})
 set_tests_properties(SlurmSweepEqualsLocalSweep PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 300)

@@ -12,10 +12,8 @@ else
   ctest --output-on-failure -j"$jobs" -LE slow
 fi
 # P4 across compilers: a clang++ build must give the g++ build's digests on the CI scenes.
-if command -v clang++-14 >/dev/null; then
-  CC=clang-14 CXX=clang++-14 cmake -S "$here" -B "$here/build-clang" -DCMAKE_BUILD_TYPE=Release -DBUILD_TESTING=OFF >/dev/null
-  cmake --build "$here/build-clang" -j"$jobs" --target dragsim >/dev/null
-  "$here/tests/compare_compilers.sh" "$here/build/dragsim" "$here/build-clang/dragsim"
-else
-  echo "NOTICE: clang++-14 not found: the cross-compiler digest check is skipped"
-fi
+# tools/setup.sh installs clang-14, so a missing clang is a broken setup, not a skip.
+command -v clang++-14 >/dev/null || { echo "FAIL: clang++-14 not found (tools/setup.sh installs clang-14)"; exit 1; }
+CC=clang-14 CXX=clang++-14 cmake -S "$here" -B "$here/build-clang" -DCMAKE_BUILD_TYPE=Release -DBUILD_TESTING=OFF >/dev/null
+cmake --build "$here/build-clang" -j"$jobs" --target dragsim >/dev/null
+"$here/tests/compare_compilers.sh" "$here/build/dragsim" "$here/build-clang/dragsim"

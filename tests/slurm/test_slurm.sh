@@ -2,14 +2,17 @@
 # A sweep through a real single-node Slurm (Debian's slurm-wlm and munge, as root), against
 # the same sweep run locally: `dragsim collect` must give the local table byte for byte.
 # Starts munged, slurmctld and slurmd in a temporary folder and stops exactly what it started.
-# Exit 77 (ctest's skip) with a notice when root, Slurm or munge is missing.
+# Exit 77 (ctest's skip) only when not run as root (the daemons need it). tools/setup.sh
+# installs Slurm and munge, so a missing command or a daemon that does not start is a broken
+# setup and fails the test.
 # Usage: test_slurm.sh DRAGSIM_BINARY SOURCE_DIR
 set -uo pipefail
 bin=$1; src=$2
 skip() { echo "NOTICE: Slurm test skipped: $*"; exit 77; }
+fail() { echo "FAIL: $*"; exit 1; }
 [ "$(id -u)" = 0 ] || skip "needs root to run the daemons"
-for c in munged slurmctld slurmd sbatch squeue sinfo; do command -v "$c" >/dev/null || skip "$c not installed (apt-get install slurm-wlm munge)"; done
-id munge >/dev/null 2>&1 || skip "no munge user"
+for c in munged slurmctld slurmd sbatch squeue sinfo; do command -v "$c" >/dev/null || fail "$c not installed (tools/setup.sh installs slurm-wlm and munge)"; done
+id munge >/dev/null 2>&1 || fail "no munge user (is munge installed?)"
 
 T=$(mktemp -d /tmp/dragsim_slurm.XXXXXX)
 chmod 755 "$T"
@@ -31,7 +34,7 @@ dd if=/dev/urandom of="$T/munge/munge.key" bs=1024 count=1 status=none
 chown -R munge: "$T/munge"; chmod 755 "$T/munge"; chmod 400 "$T/munge/munge.key"
 runuser -u munge -- munged --key-file="$T/munge/munge.key" --socket="$T/munge/munge.socket" \
   --pid-file="$T/munge/munged.pid" --log-file="$T/munge/munged.log" --seed-file="$T/munge/munged.seed" \
-  || skip "munged did not start"
+  || fail "munged did not start"
 sleep 0.5
 cp "$T/munge/munged.pid" "$T/munged.pid"
 
@@ -62,8 +65,8 @@ NodeName=$host CPUs=2 State=UNKNOWN
 PartitionName=debug Nodes=$host Default=YES MaxTime=INFINITE State=UP
 CONF
 export SLURM_CONF=$T/slurm.conf
-slurmctld || skip "slurmctld did not start (see its log)"
-slurmd || skip "slurmd did not start"
+slurmctld || { tail -5 "$T/slurmctld.log" 2>/dev/null; fail "slurmctld did not start"; }
+slurmd || fail "slurmd did not start"
 for i in $(seq 1 60); do
   sinfo -h -o %t 2>/dev/null | grep -qE "idle|mix|alloc" && break
   sleep 0.5
