@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <limits>
 
 #include "engine/restitution.hpp"
 #include "engine/simulation.hpp"
@@ -72,11 +73,15 @@ double wall_restitution(double d, double eta_n, double dt) {
 
 }  // namespace
 
-// MODEL.md's table at eta_n = 0.75 (e = 0.140, 0.196, 0.281) and at eta_n = 0.0375
-// (small-small e = 0.92). The dashpot force jumps at separation, and the step that
-// straddles it is off by up to eta v_sep dt / m_eff, an O(dt) error whose size depends on
-// where the separation falls inside the step (so it is not monotone in dt). The bound
-// 1.0 * dt holds that (observed: 6e-5 at dt = 0.002) and shrinks with dt.
+// MODEL.md's table at eta_n = 0.75 (e = 0.140, 0.196, 0.281). The error of the integrated
+// collision has two parts. (1) The dashpot force jumps at the onset (by eta v_app) and at
+// separation (by eta v_sep = eta e v_app), and each jump falls inside a step, so its force acts
+// up to half a step too long or too short: the relative speed moves by at most
+// eta (1 + e) v_app dt / (2 m_eff), so e by eta (1 + e) dt / (2 m_eff). (2) Velocity Verlet's
+// error on the oscillation itself is second order, (omega dt)^2 = k dt^2 / m_eff. The bound
+// is their sum per pair type and dt, checked at dt = 0.002, 5e-4 and 1e-4 (small-small:
+// 1.7e-3, 4.3e-4, 8.6e-5; observed 6e-5 at 0.002, 1.2e-4 at 5e-4 for small-large). A 0.5%
+// error in eta_n moves small-small e by about 1.2e-3 and fails the finer two.
 TEST(PhysicsRestitution, HeadOnSmallSmallSmallLargeAndWallMatchTheClosedForm) {
   struct Case { const char* name; double d1, d2; bool wall; double table; };
   const Case cases[] = {{"small-small", 1.0, 1.0, false, 0.140},
@@ -89,18 +94,19 @@ TEST(PhysicsRestitution, HeadOnSmallSmallSmallLargeAndWallMatchTheClosedForm) {
     const double pair_mass = c.wall ? m1 : reduced_mass(m1, m2);
     const double exact = restitution_coefficient(1.0, 0.75, pair_mass);
     EXPECT_NEAR(exact, c.table, 6e-4) << c.name << ": closed form against MODEL.md's 3-digit table";
-    const double coarse = c.wall ? wall_restitution(c.d1, 0.75, 0.002) : head_on_restitution(c.d1, c.d2, 0.75, 0.002);
-    const double fine = c.wall ? wall_restitution(c.d1, 0.75, 0.0005) : head_on_restitution(c.d1, c.d2, 0.75, 0.0005);
-    EXPECT_NEAR(coarse, exact, 1.0 * 0.002) << c.name;
-    EXPECT_NEAR(fine, exact, 1.0 * 0.0005) << c.name;
+    for (double dt : {0.002, 0.0005, 0.0001}) {
+      const double e = c.wall ? wall_restitution(c.d1, 0.75, dt) : head_on_restitution(c.d1, c.d2, 0.75, dt);
+      const double bound = 0.75 * (1.0 + exact) * dt / (2.0 * pair_mass) + dt * dt / pair_mass;
+      EXPECT_NEAR(e, exact, bound) << c.name << " at dt " << dt;
+    }
   }
 }
 
 TEST(PhysicsRestitution, RequestedRestitutionOf092IsReproduced) {
   const double eta = damping_for_restitution(1.0, 0.92, 0.5);
   EXPECT_NEAR(eta, 0.0375, 1e-4);  // MODEL.md table, 3 digits
-  // Weak damping: the dashpot jump at separation is small, so 1e-3 holds at dt = 0.002.
-  EXPECT_NEAR(head_on_restitution(1.0, 1.0, eta, 0.002), 0.92, 1e-3);
+  // The bound above, eta (1 + e) dt / (2 m_eff) + dt^2 / m_eff: 1.4e-4 + 8e-6 at dt = 0.002.
+  EXPECT_NEAR(head_on_restitution(1.0, 1.0, eta, 0.002), 0.92, eta * 1.92 * 0.002 / 1.0 + 0.002 * 0.002 / 0.5);
 }
 
 // Frictionless grains with eta = 0 and zeta = 0 conserve energy; velocity Verlet's energy
@@ -240,13 +246,15 @@ TEST(PhysicsPlate, GrainStopsAtVOverMuGAndStaysStopped) {
     ASSERT_GE(vx, 0.0) << "friction must never reverse the velocity";
     ASSERT_GE(vy, 0.0);
     if (stopped_at < 0 && vx == 0.0 && vy == 0.0) stopped_at = sim.step_count();
+    // Direction kept while sliding: the velocity shrinks along itself, (vx, vy) parallel to
+    // (0.6, 0.8) up to the rounding of each step's update (a few ulps of v0 per step).
+    ASSERT_NEAR(0.8 * vx - 0.6 * vy, 0.0, 4.0 * (s + 1) * std::numeric_limits<double>::epsilon() * v0) << "step " << s;
     if (stopped_at >= 0) {
       ASSERT_EQ(vx * vx + vy * vy, 0.0) << "a stopped grain must stay stopped";
     }
   }
   ASSERT_GE(stopped_at, 0);
   EXPECT_NEAR(stopped_at * m.dt, t_stop, m.dt);
-  // Direction kept while sliding: the velocity shrinks along itself.
 }
 
 // Static friction: a body under a constant force below mu m g stays exactly at rest; above
