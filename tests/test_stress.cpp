@@ -1,5 +1,6 @@
 // Stability stress tests at CI scale (issue: speed and robustness). Each case either stays
-// correct (bounded energy, finite state) or refuses with a message that names the problem.
+// correct (energy bounded by what F_ex put in, so no runaway speeds; expect_energy_bounded)
+// or refuses with a message that names the problem.
 #include <gtest/gtest.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -11,6 +12,8 @@
 #include <nlohmann/json.hpp>
 
 #include "checkpoint/checkpoint.hpp"
+#include "checkpoint/restore.hpp"
+#include "checkpoint/run_directory.hpp"
 #include "engine/simulation.hpp"
 
 namespace fs = std::filesystem;
@@ -56,6 +59,49 @@ class StressCleanup : public ::testing::Environment {
 nlohmann::json summary(const fs::path& dir) {
   std::ifstream in(dir / "summary.json");
   return nlohmann::json::parse(in);
+}
+
+// What "stable" means for a run that goes on: energy is only put in by F_ex and only taken
+// out by dashpots, friction and rolling resistance, so the final kinetic plus elastic energy
+// cannot exceed the start's plus the work F_ex did on the tracer (F_ex times its travel
+// along -x, from tracer.csv's unwrapped x). A numerical blow-up makes energy and breaks this.
+// The 1% slack covers the integrator's O(dt^2) energy error (4e-7 over 100 tau measured,
+// README "Choosing dt"). From it follows the speed bound: no body of mass m moves faster than
+// sqrt(2 E_max / m).
+void expect_energy_bounded(const fs::path& dir, double force) {
+  const auto energy = [](const fs::path& path, std::vector<double>* speeds, double* min_mass) {
+    Checkpoint c = read_checkpoint(path.string());
+    const Simulation sim = restore_simulation(std::move(c), 1, path.string());
+    if (speeds) {
+      const Bodies& b = sim.bodies();
+      *min_mass = INFINITY;
+      for (std::size_t i = 0; i < b.size(); ++i) {
+        speeds->push_back(std::hypot(b.vx[i], b.vy[i]));
+        *min_mass = std::min(*min_mass, b.mass[i]);
+      }
+    }
+    return sim.kinetic_energy() + sim.elastic_energy();
+  };
+  const RunDirectory run(dir);
+  const auto all = run.list_checkpoints();
+  ASSERT_GE(all.size(), 2u) << dir;
+  std::ifstream csv(run.tracer_csv());
+  std::string line, first, last;
+  std::getline(csv, line);  // header
+  while (std::getline(csv, line))
+    if (!line.empty()) (first.empty() ? first : last) = line;
+  auto x_of = [](const std::string& row) { return std::stod(row.substr(row.find(',', row.find(',') + 1) + 1)); };
+  ASSERT_FALSE(last.empty()) << dir;
+  const double work = force * (x_of(first) - x_of(last));
+  std::vector<double> speeds;
+  double min_mass = 0.0;
+  const double start = energy(all.front().second, nullptr, nullptr);
+  const double end = energy(all.back().second, &speeds, &min_mass);
+  const double bound = 1.01 * (start + std::max(work, 0.0)) + 1e-12;
+  EXPECT_TRUE(std::isfinite(end)) << dir;
+  EXPECT_LE(end, bound) << dir << ": energy " << end << " exceeds the start's " << start << " plus F_ex's work " << work;
+  const double v_max = std::sqrt(2.0 * bound / min_mass);
+  for (std::size_t i = 0; i < speeds.size(); ++i) ASSERT_LE(speeds[i], v_max) << dir << ": body " << i;
 }
 
 // Every checkpoint left behind must read back whole: a failure never damages one.
@@ -104,6 +150,7 @@ TEST(Stress, VeryLargeTracerForceRunsOrRefusesClearly) {
       const auto s = summary(o.dir);
       ASSERT_TRUE(s["tracer"]["V_mean"].is_number()) << o.output;
       EXPECT_TRUE(std::isfinite(s["tracer"]["V_mean"].get<double>()));
+      expect_energy_bounded(o.dir, std::stod(force));
     } else {
       EXPECT_EQ(o.code, 1) << o.output;
       EXPECT_NE(o.output.find("load too large for k_n"), std::string::npos) << o.output;
@@ -132,6 +179,7 @@ TEST(Stress, TenfoldRollingResistanceStaysStable) {
   ASSERT_EQ(o.code, 0) << o.output;
   const auto s = summary(o.dir);
   EXPECT_TRUE(std::isfinite(s["tracer"]["V_mean"].get<double>()));
+  expect_energy_bounded(o.dir, s["tracer"]["F_ex"].get<double>());
   // Engine level: a spinning grain decays exactly as exp(-zeta t / I), never reversing.
   Model m;
   m.box_x = m.box_y = 20;
@@ -173,6 +221,7 @@ TEST(Stress, HeavyInitialOverlapsAreReleasedOrRefused) {
       ASSERT_EQ(o.code, 0) << o.output;
       EXPECT_NE(o.output.find("heavy initial overlaps"), std::string::npos) << o.output;
       EXPECT_TRUE(std::isfinite(summary(o.dir)["tracer"]["V_mean"].get<double>()));
+      expect_energy_bounded(o.dir, summary(o.dir)["tracer"]["F_ex"].get<double>());
     } else {
       EXPECT_EQ(o.code, 2) << o.output;
       EXPECT_NE(o.output.find("over half a small grain"), std::string::npos) << o.output;
