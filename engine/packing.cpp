@@ -424,7 +424,7 @@ double max_of(const std::vector<double>& v) {
                 a.free_phi);
   why += ". This phi is likely at or above jamming (phi_J ~ 0.84), where no overlap-free "
          "packing exists.";
-  throw PackingError("make_packing: " + why);
+  throw PackingError("make_packing: " + why, iterations);
 }
 
 // Random positions for the given radii: uniform in the box, centres outside the tracer's

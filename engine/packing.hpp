@@ -29,7 +29,9 @@ struct Packing {
 };
 
 struct PackingError : std::runtime_error {
-  using std::runtime_error::runtime_error;
+  explicit PackingError(const std::string& what, long fire_iterations = 0)
+      : std::runtime_error(what), iterations(fire_iterations) {}
+  long iterations;  // FIRE iterations spent before the refusal (0: refused before FIRE)
 };
 
 Packing make_packing(const PackingRequest& request);

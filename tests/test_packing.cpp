@@ -214,20 +214,20 @@ TEST(Packing, OutputIsSpatiallySorted) {
 
 TEST(Packing, PhiAboveJammingIsRefusedQuickly) {
   // phi 0.88 > phi_J ~ 0.84: no overlap-free state exists. FIRE settles into a jammed
-  // minimum (overlaps ~5e-2) within ~1e4 iterations; the budget is a backstop either way.
+  // minimum (overlaps ~5e-2) and is refused there, long before the budget of 2e5: "quickly"
+  // means within a tenth of the budget (the jammed-minimum test, not the budget, stops it).
   PackingRequest q = request(30.0, 30.0, false, 0.0, 0.88);
   q.max_iterations = 200000;
-  const auto start = std::chrono::steady_clock::now();
   try {
     make_packing(q);
     FAIL() << "expected PackingError";
   } catch (const PackingError& e) {
     const std::string message = e.what();
     EXPECT_NE(message.find("jamming"), std::string::npos) << message;
+    EXPECT_NE(message.find("jammed minimum"), std::string::npos) << message;  // not the budget
     EXPECT_NE(message.find("0.88"), std::string::npos) << message;  // the target phi
-    std::printf("refused after %.2f s: %s\n",
-                std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count(),
-                message.c_str());
+    EXPECT_GT(e.iterations, 0);
+    EXPECT_LT(e.iterations, q.max_iterations / 10) << message;
   }
 }
 

@@ -16,6 +16,8 @@
 #include <thread>
 
 #include "checkpoint/checkpoint.hpp"
+#include "checkpoint/restore.hpp"
+#include "checkpoint/run_directory.hpp"
 #include "engine/simulation.hpp"
 #include "replay/event_stream.hpp"
 #include "checkpoint/scenario.hpp"
@@ -25,6 +27,7 @@
 
 using dragsim_test::kBinary;
 using dragsim_test::kDemo;
+using dragsim_test::output_of;
 using dragsim_test::sh;
 using dragsim_test::slurp;
 
@@ -43,16 +46,6 @@ std::string sets(const std::vector<std::string>& extra = {}) {
   for (const auto& o : kScene) s += " --set " + o;
   for (const auto& o : extra) s += " --set " + o;
   return s;
-}
-
-std::string output_of(const std::string& command, int* code = nullptr) {
-  std::string text;
-  FILE* p = popen((command + " 2>&1").c_str(), "r");
-  char buf[4096];
-  while (std::size_t n = std::fread(buf, 1, sizeof buf, p)) text.append(buf, n);
-  const int status = pclose(p);
-  if (code) *code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  return text;
 }
 
 std::string digest_of(const fs::path& dir) {
@@ -323,16 +316,19 @@ TEST_F(Restart, ResumeOnFinishedRunAndWithoutCheckpoints) {
   EXPECT_EQ(events_of(dir), events_of(whole()));
 }
 
-// SIGINT finishes the step, writes a checkpoint and exits with a message; SIGKILL at
-// random moments loses at most what followed the last checkpoint. Either way resume
-// reaches the unbroken run's digest.
+// SIGINT and SIGTERM finish the steps under way, write a checkpoint at the step they stop at
+// and exit 1 with a message; SIGKILL at random moments loses at most what followed the last
+// checkpoint. Either way resume reaches the unbroken run's digest. At least 7 of the 10
+// kills must land mid-run (30000 steps take several seconds here; each strike comes within
+// 0.6 s of the first periodic checkpoint), or the test proves nothing about a kill.
 TEST_F(Restart, InterruptedAndKilledRunsResumeExactly) {
   const fs::path ref = root_ / "long_whole";
   const std::string longer = " --steps 30000";
   ASSERT_EQ(sh(kBinary + " run " + kDemo + " --out " + ref.string() + " --quiet" + longer + sets()), 0);
   // One SIGINT, then SIGKILLs at seeded random moments (seed fixed so failures repeat).
   std::srand(20261212);
-  std::vector<int> strikes = {SIGINT};
+  std::vector<int> strikes = {SIGINT, SIGTERM};
+  int kills_mid_run = 0;
   for (int k = 0; k < 10; ++k) strikes.push_back(SIGKILL);
   for (int signal_number : strikes) {
     const fs::path dir = root_ / ("signal_" + std::to_string(signal_number) + "_" + std::to_string(std::rand() % 1000));
@@ -349,11 +345,19 @@ TEST_F(Restart, InterruptedAndKilledRunsResumeExactly) {
     kill(pid, signal_number);
     int status = 0;
     waitpid(pid, &status, 0);
-    if (signal_number == SIGINT) {
+    if (signal_number != SIGKILL) {
       ASSERT_TRUE(WIFEXITED(status));
       EXPECT_EQ(WEXITSTATUS(status), 1);
-      EXPECT_NE(slurp(dir / "log.txt").find("interrupted by signal 2"), std::string::npos);
-    } else if (!WIFSIGNALED(status)) {
+      const std::string log = slurp(dir / "log.txt");
+      const std::string said = "interrupted by signal " + std::to_string(signal_number) + " at step ";
+      const std::size_t at = log.find(said);
+      ASSERT_NE(at, std::string::npos) << log;
+      const long stopped = std::stol(log.substr(at + said.size()));
+      EXPECT_TRUE(fs::exists(RunDirectory(dir).checkpoint(stopped))) << "no checkpoint at the interrupted step " << stopped;
+      EXPECT_LT(stopped, 30000);
+    } else if (WIFSIGNALED(status)) {
+      ++kills_mid_run;
+    } else {
       // The run finished before the strike (a fast machine): it must still be whole.
       ASSERT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0);
     }
@@ -364,6 +368,7 @@ TEST_F(Restart, InterruptedAndKilledRunsResumeExactly) {
     EXPECT_EQ(slurp(dir / "tracer.csv"), slurp(ref / "tracer.csv")) << "signal " << signal_number;
     EXPECT_EQ(events_of(dir), events_of(ref)) << "signal " << signal_number;
   }
+  EXPECT_GE(kills_mid_run, 7) << "too few SIGKILLs landed while the run was stepping";
 }
 
 // A full disk ends the run with a message that names the problem (exit 1), and the last
@@ -425,14 +430,27 @@ TEST_F(Restart, BranchFromAPackingSwitchingFrictionOffResumesAndAudits) {
     if (auto b = std::get_if<ContactBegin>(&e)) begins_at_start += b->step == 1000;
     if (auto f = std::get_if<ForceChainFrame>(&e)) chains_at_start += f->step == 1000;
   }
-  EXPECT_GT(begins_at_start, 100);
+  // Exactly one begin per contact of the branch state (pairs and walls), all at step 1000.
+  {
+    const std::string at = (base / "checkpoints/step_000000001000.h5").string();
+    const Simulation restored = restore_simulation(read_checkpoint(at), 1, at);
+    std::vector<ContactChange> contacts;
+    restored.current_contacts(contacts);
+    ASSERT_GT(contacts.size(), 100u);
+    EXPECT_EQ(begins_at_start, static_cast<long>(contacts.size()));
+  }
   EXPECT_EQ(chains_at_start, 0);
-  // A branch may not change what the state fixes.
-  out = output_of(kBinary + " branch " + (base / "checkpoints/step_000000001000.h5").string() + " --out " +
-                      (root_ / "bad_branch").string() + " --set box.lx=50",
-                  &code);
-  EXPECT_EQ(code, 2) << out;
-  EXPECT_NE(out.find("box.lx"), std::string::npos) << out;
+  // A branch may not change what the state fixes: the box, phi, the grain sizes, the tracer.
+  for (const char* set : {"box.lx=50", "grains.phi=0.7", "grains.small_diameter=0.9", "grains.large_diameter=1.5",
+                          "tracer.diameter=8"}) {
+    out = output_of(kBinary + " branch " + (base / "checkpoints/step_000000001000.h5").string() + " --out " +
+                        (root_ / "bad_branch").string() + " --set " + set,
+                    &code);
+    EXPECT_EQ(code, 2) << out;
+    const std::string key = std::string(set).substr(0, std::string(set).find('='));
+    EXPECT_NE(out.find("a branch cannot change " + key), std::string::npos) << out;
+    EXPECT_FALSE(fs::exists(root_ / "bad_branch")) << set;
+  }
 }
 
 // Resume keeps its checkpoint's physics: an edited DIR/scenario.toml that changes physics is

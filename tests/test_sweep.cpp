@@ -12,6 +12,7 @@
 
 using dragsim_test::kBinary;
 using dragsim_test::kDemo;
+using dragsim_test::output_of;
 using dragsim_test::slurp;
 using dragsim_test::sh;
 
@@ -59,10 +60,21 @@ TEST(Sweep, TableIsIndependentOfWorkersAndInterruptions) {
   fs::remove_all(root / "two/phi0.74_F0.5_mu0_seed1");
   ASSERT_EQ(sh(bin + " sweep " + two + " --workers 2"), 0);
   EXPECT_EQ(slurp(root / "two/results.csv"), table) << "a resumed sweep must give the same table";
-  // Bad manifests are refused with the key named.
-  std::ofstream(root / "bad.toml") << "[sweep]\nscenario = \"" << kDemo << "\"\nout = \"x\"\nphi = [0.7]\nforce = [0.5]\n"
-                                      "seed = [1]\nsteps = 10\nspeed = 3\n";
-  EXPECT_EQ(sh(bin + " sweep " + (root / "bad.toml").string()), 2);
+  // Bad manifests are refused (exit 2) with the file and the key named.
+  const std::pair<std::string, std::string> bad[] = {
+      {"phi = [0.7]\nforce = [0.5]\nseed = [1]\nsteps = 10\nspeed = 3\n", "unknown key sweep.speed"},
+      {"phi = [0.7]\nforce = []\nseed = [1]\nsteps = 10\n", "force is empty"},
+      {"phi = [\"a\"]\nforce = [0.5]\nseed = [1]\nsteps = 10\n", "phi must hold numbers"},
+      {"force = [0.5]\nseed = [1]\nsteps = 10\n", "[sweep] needs a list phi"},
+      {"phi = [0.7]\nforce = [0.5]\nseed = [1]\nsteps = -3\n", "steps must be at least 1"}};
+  for (const auto& [body, message] : bad) {
+    const fs::path path = root / "bad.toml";
+    std::ofstream(path) << "[sweep]\nscenario = \"" << kDemo << "\"\nout = \"x\"\n" << body;
+    int code = 0;
+    const std::string out = output_of(bin + " sweep " + path.string(), &code);
+    EXPECT_EQ(code, 2) << out;
+    EXPECT_NE(out.find(path.string() + ": " + message), std::string::npos) << out;
+  }
   fs::remove_all(root);
 }
 

@@ -2,6 +2,7 @@
 #pragma once
 #include <sys/wait.h>
 
+#include <cstdio>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
@@ -17,6 +18,17 @@ inline const std::string kDemo = std::string(DRAGSIM_SOURCE_DIR) + "/scenarios/d
 inline int sh(const std::string& command) {
   const int status = std::system((command + " >/dev/null 2>&1").c_str());
   return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+}
+
+// Runs a shell command and returns its stdout and stderr together; its exit status in *code.
+inline std::string output_of(const std::string& command, int* code = nullptr) {
+  std::string text;
+  FILE* p = popen((command + " 2>&1").c_str(), "r");
+  char buf[4096];
+  while (std::size_t n = std::fread(buf, 1, sizeof buf, p)) text.append(buf, n);
+  const int status = pclose(p);
+  if (code) *code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  return text;
 }
 
 // A whole file, byte for byte ("" if it cannot be read).
