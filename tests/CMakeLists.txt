@@ -8,6 +8,12 @@ target_link_libraries(dragsim_tests PRIVATE dragsim_app GTest::gtest_main)
 target_compile_definitions(dragsim_tests PRIVATE
   DRAGSIM_SOURCE_DIR="${CMAKE_SOURCE_DIR}" DRAGSIM_BINARY="$<TARGET_FILE:dragsim>")
 add_dependencies(dragsim_tests dragsim)
+# A preload library that sets FTZ/DAZ before dragsim's main (test_cli: main must clear them).
+if(CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64")
+  add_library(ftz_preload MODULE ${CMAKE_CURRENT_SOURCE_DIR}/ftz_preload.c)
+  add_dependencies(dragsim_tests ftz_preload)
+  target_compile_definitions(dragsim_tests PRIVATE DRAGSIM_FTZ_PRELOAD="$<TARGET_FILE:ftz_preload>")
+endif()
 # Passive OpenMP waits: the thread-count tests oversubscribe 2 cores with 8 threads.
 gtest_discover_tests(dragsim_tests DISCOVERY_TIMEOUT 60
   PROPERTIES TIMEOUT 600 ENVIRONMENT "OMP_WAIT_POLICY=PASSIVE")

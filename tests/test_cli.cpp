@@ -182,6 +182,25 @@ TEST_F(CliRun, SummaryHasDocumentedFields) {
   EXPECT_TRUE(engine > 100.0 && engine < 1000.0) << engine;
 }
 
+#ifdef DRAGSIM_FTZ_PRELOAD
+// Flush-to-zero and denormals-are-zero, set before main by a preloaded library (as one built
+// with -ffast-math would), are cleared with a warning before any state is computed: the
+// flags are clear at exit and the digest is the reference run's.
+TEST_F(CliRun, FlushToZeroSetBeforeMainIsClearedWithAWarning) {
+  const fs::path dir = *scratch_ / "ftz", report = *scratch_ / "ftz_report";
+  setenv("LD_PRELOAD", DRAGSIM_FTZ_PRELOAD, 1);
+  setenv("DRAGSIM_FTZ_REPORT", report.c_str(), 1);
+  const Result r = dragsim(tiny_run(dir), *scratch_);
+  unsetenv("LD_PRELOAD");
+  unsetenv("DRAGSIM_FTZ_REPORT");
+  ASSERT_EQ(r.code, 0) << r.err;
+  EXPECT_CONTAINS(r.err, "flush-to-zero/denormals-are-zero set; clearing them");
+  EXPECT_CONTAINS(slurp(report), "dragsim clear\n");
+  EXPECT_EQ(slurp(report).find("dragsim set"), std::string::npos) << slurp(report);
+  EXPECT_EQ(digest_of(dir), digest_of(*reference_));
+}
+#endif
+
 // The written scenario.toml is complete: re-running it (no --set, no --steps) gives the same digest.
 TEST_F(CliRun, ResolvedScenarioRerunsToSameDigest) {
   const fs::path again = *scratch_ / "from_resolved";

@@ -276,5 +276,37 @@ TEST(Packing, InvalidRequestsAreRefused) {
   refused(q);
 }
 
+// The id order of a run: rows of cells, or columns where the cut between two threads'
+// halves of the ids is shorter (rows cut 2 lx with y periodic and lx between walls; columns
+// always 2 ly). A grid of points, one per 2 x 2 cell, shows which: in rows y runs slowest,
+// in columns x does.
+TEST(Packing, MemoryOrderTakesColumnsWhereTheirCutIsShorter) {
+  auto order_of = [](double lx, double ly, bool periodic_y) {
+    std::vector<double> x, y;
+    for (double py = 1.0; py < ly; py += 2.0)
+      for (double px = 1.0; px < lx; px += 2.0) x.push_back(px), y.push_back(py);
+    const std::vector<int> order = memory_order(x, y, lx, ly, periodic_y);
+    std::vector<std::pair<double, double>> placed;
+    for (int i : order) placed.emplace_back(x[i], y[i]);
+    return placed;
+  };
+  auto sorted_by = [](std::vector<std::pair<double, double>> p, bool x_slowest) {
+    for (std::size_t k = 1; k < p.size(); ++k) {
+      const auto a = x_slowest ? std::make_pair(p[k - 1].first, p[k - 1].second) : std::make_pair(p[k - 1].second, p[k - 1].first);
+      const auto b = x_slowest ? std::make_pair(p[k].first, p[k].second) : std::make_pair(p[k].second, p[k].first);
+      if (!(a < b)) return false;
+    }
+    return true;
+  };
+  // Periodic y, 40 x 20: rows cut 80, columns 40, so columns (x runs slowest).
+  EXPECT_TRUE(sorted_by(order_of(40.0, 20.0, true), true));
+  // Periodic y, 20 x 40: rows cut 40, columns 80, so rows.
+  EXPECT_TRUE(sorted_by(order_of(20.0, 40.0, true), false));
+  // Walls, 40 x 30: rows cut 40, columns 60, so rows (the 210 x 105 scenes keep their ids).
+  EXPECT_TRUE(sorted_by(order_of(40.0, 30.0, false), false));
+  // Walls, 80 x 30: rows cut 80, columns 60, so columns.
+  EXPECT_TRUE(sorted_by(order_of(80.0, 30.0, false), true));
+}
+
 }  // namespace
 }  // namespace dragsim
