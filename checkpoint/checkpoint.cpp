@@ -37,6 +37,7 @@
 #include "checkpoint/checkpoint.hpp"
 
 #include <hdf5.h>
+#include <zstd.h>
 
 #include <mutex>
 #include <new>
@@ -166,6 +167,47 @@ void write_array(hid_t group, const std::string& where, const char* name, const 
   ds.close("cannot write " + path);
 }
 
+// A dataset must be stored as write_array stores it before libhdf5 decodes it: chunked, with
+// shuffle then zstd, every chunk through both filters (mask 0) and every chunk one zstd frame
+// that says it holds a whole chunk. libhdf5 1.10 trusts all of this: a chunk read as if
+// unfiltered, or a frame shorter than its chunk, makes it read past its buffers (found by
+// tests/fuzz/fuzz_checkpoint_body.cpp on re-sealed files).
+void check_storage(hid_t ds, const std::string& path, std::size_t element_size) {
+  const auto refuse = [&](const std::string& why) {
+    throw CheckpointError("dataset " + path + " is not stored as dragsim stores it: " + why);
+  };
+  H5Id dcpl(H5Dget_create_plist(ds), H5Pclose, "cannot read the storage of " + path);
+  hsize_t chunk = 0;
+  if (H5Pget_layout(dcpl) != H5D_CHUNKED) refuse("not chunked");
+  if (H5Pget_chunk(dcpl, 1, &chunk) != 1 || chunk == 0 || chunk > kChunkElements) refuse("a bad chunk shape");
+  const auto filter = [&](unsigned index) {
+    unsigned flags = 0, config = 0, values[4] = {0, 0, 0, 0};
+    std::size_t count = 4;  // in: room in `values`; out: how many the filter has
+    return H5Pget_filter2(dcpl, index, &flags, &count, values, 0, nullptr, &config);
+  };
+  if (H5Pget_nfilters(dcpl) != 2 || filter(0) != H5Z_FILTER_SHUFFLE || filter(1) != DRAGSIM_ZSTD_FILTER_ID)
+    refuse("its filters are not shuffle then zstd");
+  const hsize_t chunk_bytes = chunk * element_size;
+  H5Id space(H5Dget_space(ds), H5Sclose, "cannot read the shape of " + path);  // libhdf5 1.10 takes no H5S_ALL here
+  hsize_t chunks = 0;
+  if (H5Dget_num_chunks(ds, space, &chunks) < 0) refuse("its chunks cannot be listed");
+  std::vector<unsigned char> frame;
+  for (hsize_t k = 0; k < chunks; ++k) {
+    hsize_t offset = 0, size = 0;
+    unsigned mask = 0;
+    haddr_t address = 0;
+    if (H5Dget_chunk_info(ds, space, k, &offset, &mask, &address, &size) < 0) refuse("a chunk cannot be listed");
+    if (mask != 0) refuse("a chunk skips a filter");
+    // A zstd frame of a chunk is never much larger than the chunk itself.
+    if (size == 0 || size > ZSTD_compressBound(chunk_bytes)) refuse("a chunk has an impossible size");
+    frame.resize(size);
+    std::uint32_t raw_mask = 0;
+    if (H5Dread_chunk(ds, H5P_DEFAULT, &offset, &raw_mask, frame.data()) < 0) refuse("a chunk cannot be read");
+    if (ZSTD_getFrameContentSize(frame.data(), frame.size()) != chunk_bytes)
+      refuse("a chunk's zstd frame does not hold a whole chunk");
+  }
+}
+
 template <class T>
 std::vector<T> read_array(hid_t group, const std::string& where, const char* name) {
   const std::string path = where + "/" + name;
@@ -178,6 +220,7 @@ std::vector<T> read_array(hid_t group, const std::string& where, const char* nam
   if (H5Sget_simple_extent_ndims(space) != 1 || H5Sget_simple_extent_dims(space, &n, nullptr) != 1)
     throw CheckpointError("dataset " + path + " is not one-dimensional");
   if (n > kMaxElements) throw CheckpointError("dataset " + path + " claims " + std::to_string(n) + " elements");
+  if (n > 0) check_storage(ds, path, sizeof(T));
   std::vector<T> v(n);
   if (n > 0) check(H5Dread(ds, Types<T>::mem(), H5S_ALL, H5S_ALL, H5P_DEFAULT, v.data()), "cannot read " + path);
   return v;

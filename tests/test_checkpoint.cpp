@@ -660,3 +660,27 @@ TEST_F(CheckpointTest, FingerprintNamesTheBuild) {
 }
 
 }  // namespace
+
+// Files the body fuzzer (tests/fuzz/fuzz_checkpoint_body.cpp) made on 2026-12-15: whole,
+// validly sealed checkpoints whose /bodies/inv_mass libhdf5 1.10.8 would read past its
+// buffers (a filter message turned to an unknown type, so the zstd chunk is read as raw
+// data; a chunk whose filter mask skips zstd; a valid zstd frame shorter than its chunk).
+// Each is refused before libhdf5 decodes the chunk, naming the dataset and the cause.
+TEST(CheckpointFuzzRegressions, ChunksNotStoredAsWrittenAreRefusedBeforeDecoding) {
+  const std::string dir = std::string(DRAGSIM_SOURCE_DIR) + "/tests/fuzz/regressions/";
+  const std::pair<const char*, const char*> cases[] = {
+      {"chunk_read_unfiltered.h5", "its filters are not shuffle then zstd"},
+      {"chunk_filter_mask.h5", "a chunk skips a filter"},
+      {"short_zstd_frame.h5", "a chunk's zstd frame does not hold a whole chunk"}};
+  for (const auto& [file, cause] : cases) {
+    try {
+      read_checkpoint(dir + file);
+      ADD_FAILURE() << file << " was read";
+    } catch (const CheckpointError& e) {
+      const std::string message = e.what();
+      EXPECT_NE(message.find("dataset /bodies/inv_mass is not stored as dragsim stores it: " + std::string(cause)),
+                std::string::npos)
+          << file << ": " << message;
+    }
+  }
+}
