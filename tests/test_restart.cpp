@@ -289,11 +289,52 @@ TEST_F(Restart, ResumeSkipsADamagedCheckpoint) {
   int code = -1;
   const std::string inspect = output_of(kBinary + " inspect " + (dir / "checkpoints/step_000000002200.h5").string(), &code);
   EXPECT_EQ(code, 2) << inspect;
+  // audit refuses (exit 2) before re-running anything, naming the damaged file.
+  const std::string audit = output_of(kBinary + " audit " + dir.string(), &code);
+  EXPECT_EQ(code, 2) << audit;
+  EXPECT_NE(audit.find("checkpoint " + (dir / "checkpoints/step_000000002200.h5").string() + " is damaged"),
+            std::string::npos)
+      << audit;
   const std::string out = output_of(kBinary + " resume " + dir.string() + " --steps 3000", &code);
   EXPECT_EQ(code, 0) << out;
   EXPECT_NE(out.find("skipping checkpoint"), std::string::npos) << out;
   EXPECT_NE(out.find("the file is damaged"), std::string::npos) << out;
   EXPECT_NE(out.find("step 2000"), std::string::npos) << out;
+  EXPECT_EQ(digest_of(dir), digest_of(whole()));
+  EXPECT_EQ(events_of(dir), events_of(whole()));
+}
+
+// A corrupt (not truncated) event-stream tail past the last checkpoint: a byte flipped in
+// the stream's last frame, as a crash during a write may leave. inspect reports CORRUPT
+// (exit 1); resume cuts the stream back to the checkpoint's offset and reaches the unbroken
+// run's event sequence and digest.
+TEST_F(Restart, ResumeOverACorruptEventStreamTail) {
+  const fs::path dir = root_ / "corrupt_tail";
+  ASSERT_EQ(sh(kBinary + " run " + kDemo + " --out " + dir.string() + " --quiet --steps 2200" + sets()), 0);
+  fs::remove(dir / "checkpoints/step_000000002200.h5");  // the last checkpoint is now 2000
+  const fs::path stream = dir / "events/events.dse";
+  const StreamContents before = read_event_stream(stream.string());
+  ASSERT_EQ(before.tail, StreamTail::clean);
+  ASSERT_GE(before.frame_ends.size(), 2u);
+  const std::uint64_t last_frame = before.frame_ends[before.frame_ends.size() - 2];
+  const std::uint64_t at_2000 = read_checkpoint((dir / "checkpoints/step_000000002000.h5").string()).meta.events_offset;
+  ASSERT_LT(at_2000, before.file_bytes);
+  {
+    std::fstream f(stream, std::ios::in | std::ios::out | std::ios::binary);
+    const std::uint64_t victim = std::max(last_frame, at_2000) + (before.file_bytes - std::max(last_frame, at_2000)) / 2;
+    f.seekg(static_cast<std::streamoff>(victim));
+    const char c = static_cast<char>(f.get());
+    f.seekp(static_cast<std::streamoff>(victim));
+    f.put(static_cast<char>(c ^ 0x5a));
+  }
+  ASSERT_EQ(read_event_stream(stream.string()).tail, StreamTail::corrupt);
+  int code = -1;
+  const std::string inspect = output_of(kBinary + " inspect " + stream.string(), &code);
+  EXPECT_EQ(code, 1) << inspect;
+  EXPECT_NE(inspect.find("CORRUPT"), std::string::npos) << inspect;
+  const std::string out = output_of(kBinary + " resume " + dir.string() + " --quiet --steps 3000", &code);
+  ASSERT_EQ(code, 0) << out;
+  EXPECT_EQ(read_event_stream(stream.string()).tail, StreamTail::clean);
   EXPECT_EQ(digest_of(dir), digest_of(whole()));
   EXPECT_EQ(events_of(dir), events_of(whole()));
 }
