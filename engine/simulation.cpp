@@ -194,6 +194,7 @@ Simulation Simulation::restore(const Model& model, EngineState state, bool has_t
     sim.contacts_.tangential_spring[q] = s.xi;
   }
   sim.restore_touching_flags();
+  sim.pair_forces_known_ = false;  // no evaluation yet: the pair buffers are empty
   return sim;
 }
 
@@ -528,6 +529,7 @@ void Simulation::advance(long steps, StepEnd end) {
   if (omp_in_parallel()) throw std::logic_error("Simulation::advance called inside a parallel region");
   if (failed_step_) throw std::logic_error("this engine's last step failed part-way; restore a snapshot instead");
   if (steps <= 0) return;
+  pair_forces_known_ = true;
   const bool plate = model_.has_plate_friction();
   const bool first_finishes_kick = kick_pending_, complete = end == StepEnd::complete;
   rebuild_votes_.assign(static_cast<std::size_t>(threads_), 0);
@@ -729,6 +731,8 @@ void Simulation::force_chain(std::vector<ChainContact>& out) const {
 
 void Simulation::wall_contacts(std::vector<WallContact>& out) const {
   out.clear();
+  // Without the pair buffers the whole body force would pass for the wall's.
+  if (!pair_forces_known_) throw std::logic_error("wall_contacts: a restored engine has no force evaluation until it steps");
   if (!model_.has_walls()) return;
   const std::uint32_t* offsets = contacts_.offsets.data();
   const std::uint32_t* incident = contacts_.incident.data();

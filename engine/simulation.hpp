@@ -154,7 +154,8 @@ class Simulation {
   void force_chain(std::vector<ChainContact>& out) const;
   // Every body touching a wall, with the wall's force from the last evaluation: the body's
   // force less its pair forces (summed as the step sums them) and its constant forces, so
-  // exact to round-off. No step stores wall forces: only observers need them.
+  // exact to round-off. No step stores wall forces: only observers need them. A restored
+  // engine has no evaluation until it steps: then this throws std::logic_error.
   void wall_contacts(std::vector<WallContact>& out) const;
 
   // Bytes the engine holds in its arrays (bodies, contact list, buffers), by capacity.
@@ -225,6 +226,7 @@ class Simulation {
   };
   std::vector<DriftBound> drift_bounds_;
   double tracer_contact_x_ = 0.0, tracer_contact_y_ = 0.0;
+  bool pair_forces_known_ = true;  // false from restore() to the first step (wall_contacts)
 };
 
 }  // namespace dragsim

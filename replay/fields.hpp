@@ -33,7 +33,8 @@ struct FieldMaps {
 // r_ij (x) f_ij = (r_i - c) (x) f_ij + (c - r_j) (x) f_ij; each body's branch goes to the
 // bin of that body's centre, so a grain on the tracer keeps its own short branch and the
 // tracer's long one stays with the tracer. A wall contact's whole virial (r_i - c) (x) f goes
-// to the body's bin (the wall has no centre). The tracer and the walls are included.
+// to the body's bin, with c on the wall's plane (the wall has no centre; so the box's mean
+// stress is the wall pressure). The tracer and the walls are included.
 class FieldObserver : public Observer {
  public:
   explicit FieldObserver(const FieldOptions& options);  // throws InputError on bad options
