@@ -1,6 +1,6 @@
 cmake_minimum_required(VERSION 3.20)
 # C is enabled because CapnProto's find module needs a C compiler (see PITFALLS.md).
-project(dragsim C CXX)
+project(dragsim VERSION 0.9.0 LANGUAGES C CXX)
 
 set(CMAKE_CXX_STANDARD 20)
 set(CMAKE_CXX_STANDARD_REQUIRED ON)
@@ -59,9 +59,40 @@ add_library(dragsim_app STATIC ${TOOLS_SOURCES})
 target_link_libraries(dragsim_app PUBLIC Eigen3::Eigen dragsim_replay tomlplusplus::tomlplusplus
                       nlohmann_json::nlohmann_json)
 
+# The source version (git commit, modified or not) is looked up at every build.
+add_custom_target(dragsim_source_version
+  COMMAND ${CMAKE_COMMAND} -DSOURCE_DIR=${CMAKE_SOURCE_DIR} -DOUT=${CMAKE_BINARY_DIR}/generated/source_version.h
+          -P ${CMAKE_SOURCE_DIR}/tools/source_version.cmake
+  BYPRODUCTS ${CMAKE_BINARY_DIR}/generated/source_version.h)
+
 add_executable(dragsim tools/src/main.cpp)
+add_dependencies(dragsim dragsim_source_version)
+target_include_directories(dragsim PRIVATE ${CMAKE_BINARY_DIR}/generated)
+target_compile_definitions(dragsim PRIVATE DRAGSIM_VERSION="${PROJECT_VERSION}")
 target_link_libraries(dragsim PRIVATE dragsim_app CLI11::CLI11)
 set_target_properties(dragsim PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR})
+
+# Installed: bin/dragsim, the HDF5 plugin (checkpoint/), and under share/dragsim the scenarios
+# and the plotting scripts, which an installed dragsim finds next to itself
+# (replay/installation.hpp). `cmake --install build --prefix PREFIX`, or a .deb by CPack.
+include(GNUInstallDirs)
+install(TARGETS dragsim RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+install(DIRECTORY scenarios/ DESTINATION ${CMAKE_INSTALL_DATADIR}/dragsim/scenarios)
+install(FILES tools/plot_fields.py tools/plot_surface.py tools/plot_chains.py tools/plot_drag_law.py
+              tools/sweep_results.py tools/make_reproduction.py
+        DESTINATION ${CMAKE_INSTALL_DATADIR}/dragsim/tools)
+
+set(CPACK_GENERATOR DEB)
+set(CPACK_PACKAGE_NAME dragsim)
+set(CPACK_PACKAGE_VERSION ${PROJECT_VERSION})
+set(CPACK_PACKAGE_CONTACT "dragsim developers <dragsim@localhost>")
+set(CPACK_PACKAGE_DESCRIPTION_SUMMARY "deterministic 2D DEM simulator of a disk dragged through granular matter")
+set(CPACK_PACKAGING_INSTALL_PREFIX /usr)
+# The shared libraries' packages come from dpkg-shlibdeps; the plots need Debian's Python.
+set(CPACK_DEBIAN_PACKAGE_SHLIBDEPS ON)
+set(CPACK_DEBIAN_PACKAGE_DEPENDS "python3-numpy, python3-matplotlib, python3-h5py")
+set(CPACK_DEBIAN_FILE_NAME DEB-DEFAULT)
+include(CPack)
 
 include(CTest)
 if(BUILD_TESTING)

@@ -57,7 +57,10 @@ target_compile_definitions(h5zstd_plugin PRIVATE DRAGSIM_ZSTD_PLUGIN ${HDF5_DEFI
 target_link_libraries(h5zstd_plugin PRIVATE ${HDF5_C_LIBRARIES} dragsim_zstd)
 set_target_properties(h5zstd_plugin PROPERTIES OUTPUT_NAME h5zstd PREFIX "lib"
   LIBRARY_OUTPUT_DIRECTORY "${DRAGSIM_HDF5_PLUGIN_DIR}" C_VISIBILITY_PRESET hidden)
-install(TARGETS h5zstd_plugin LIBRARY DESTINATION lib/hdf5/plugin)
+# Installed beside the binary's prefix, where an installed dragsim points its children
+# (replay/installation.hpp), and where h5py and h5dump find it with HDF5_PLUGIN_PATH.
+include(GNUInstallDirs)
+install(TARGETS h5zstd_plugin LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR}/hdf5/plugin)
 # Tests that run h5py or h5dump need the plugin built.
 add_dependencies(dragsim_checkpoint h5zstd_plugin)
 

@@ -18,8 +18,10 @@ file(GLOB REPLAY_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cpp)
 add_library(dragsim_replay STATIC ${REPLAY_SOURCES} ${EVENTS_CAPNP_SRCS})
 # The generated header lands in the build tree as replay/events.capnp.h.
 target_include_directories(dragsim_replay PUBLIC ${CMAKE_SOURCE_DIR} ${CMAKE_BINARY_DIR})
-# The plotting scripts (tools/*.py) are found from the source tree.
-target_compile_definitions(dragsim_replay PRIVATE DRAGSIM_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
+# An installed binary finds its scripts and plugin relative to itself (installation.hpp).
+include(GNUInstallDirs)
+target_compile_definitions(dragsim_replay PRIVATE DRAGSIM_SOURCE_DIR="${CMAKE_SOURCE_DIR}"
+  DRAGSIM_INSTALL_DATADIR="${CMAKE_INSTALL_DATADIR}" DRAGSIM_INSTALL_LIBDIR="${CMAKE_INSTALL_LIBDIR}")
 target_link_libraries(dragsim_replay PUBLIC dragsim_checkpoint CapnProto::capnp dragsim_zstd
                       PRIVATE Eigen3::Eigen nlohmann_json::nlohmann_json)
 

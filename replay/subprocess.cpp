@@ -6,7 +6,10 @@
 #include <unistd.h>
 
 #include <cstdio>
+#include <cstdlib>
 #include <filesystem>
+
+#include "replay/installation.hpp"
 
 extern char** environ;  // the process environment, handed on to spawned programs
 
@@ -36,7 +39,10 @@ int run_program(const std::vector<std::string>& argv) {
 }
 
 void draw_plot(const std::string& script, const std::vector<std::string>& args) {
-  const fs::path path = fs::path(DRAGSIM_SOURCE_DIR) / "tools" / script;
+  const fs::path path = installation().data / "tools" / script;
+  // h5py in the script reads our files with our zstd filter, and only with it (PITFALLS.md:
+  // other plugins in the search path can break the read).
+  if (!std::getenv("HDF5_PLUGIN_PATH")) setenv("HDF5_PLUGIN_PATH", installation().hdf5_plugins.c_str(), 1);
   if (!fs::exists("/usr/bin/python3") || !fs::exists(path)) {
     std::fprintf(stderr, "note: no PNG (/usr/bin/python3 or %s missing)\n", path.c_str());
     return;

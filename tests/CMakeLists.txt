@@ -40,3 +40,8 @@ target_link_libraries(dragsim_step_profile PRIVATE dragsim_app)
 add_test(NAME SlurmSweepEqualsLocalSweep
          COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/slurm/test_slurm.sh $<TARGET_FILE:dragsim> ${CMAKE_SOURCE_DIR})
 set_tests_properties(SlurmSweepEqualsLocalSweep PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 300)
+
+# An install into a temporary prefix and the CPack .deb, each run from its own files.
+add_test(NAME InstallAndDebianPackageRunTheDemo
+         COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/install/test_install.sh ${CMAKE_BINARY_DIR})
+set_tests_properties(InstallAndDebianPackageRunTheDemo PROPERTIES TIMEOUT 300)

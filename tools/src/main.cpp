@@ -18,6 +18,7 @@
 #include "replay/event_stream.hpp"
 #include "replay/fields.hpp"
 #include "replay/inspect.hpp"
+#include "replay/installation.hpp"
 #include "replay/replay.hpp"
 #include "replay/surface.hpp"
 #include "replay/surface_profile.hpp"
@@ -25,6 +26,7 @@
 #include "tools/src/export.hpp"
 #include "tools/src/run_command.hpp"
 #include "tools/src/sweep.hpp"
+#include "source_version.h"  // generated at every build (tools/source_version.cmake)
 
 namespace {
 
@@ -76,10 +78,15 @@ int main(int argc, char** argv) {
   check_denormal_mode();
   CLI::App app{"dragsim: a deterministic 2D DEM simulator of a disk dragged through granular matter"};
   app.require_subcommand(1);
+  // Three lines: the release, the sources it was built from, the arithmetic it was built for.
+  app.set_version_flag("--version", [] {
+    return std::string("dragsim ") + DRAGSIM_VERSION + "\nsource: " + DRAGSIM_SOURCE_VERSION +
+           "\nbuild: " + dragsim::build_fingerprint();
+  });
 
   dragsim::RunOptions run;
   CLI::App* run_cmd = app.add_subcommand("run", "run a scenario into a new output directory");
-  run_cmd->add_option("scenario", run.scenario_path, "scenario TOML file (see scenarios/base.toml)")->required();
+  run_cmd->add_option("scenario", run.scenario_path, "scenario TOML file, or the name of an installed one (demo)")->required();
   run_cmd->add_option("--out", run.out_dir, "output directory (must not exist unless --force)")->required();
   run_cmd->add_option("--steps", run.steps, "number of steps (overrides run.steps)")->check(at_least(0));
   run_cmd->add_option("--threads", run.threads, "threads; results are identical for any count")->check(at_least(1));
@@ -220,6 +227,9 @@ int main(int argc, char** argv) {
   }
   try {
     choose_wait_policy(std::max({run.threads, resume.threads, branch.threads, tool_threads, analyze.threads, fields.threads}));
+    // A scenario may be named by what the installation holds: `dragsim run demo`.
+    run.scenario_path = dragsim::find_scenario(run.scenario_path);
+    resolve_path = dragsim::find_scenario(resolve_path);
     if (*run_cmd) return dragsim::run_command(run);
     if (*resume_cmd) return dragsim::resume_command(resume);
     if (*branch_cmd) return dragsim::branch_command(branch);
