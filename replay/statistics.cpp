@@ -14,24 +14,21 @@ std::size_t mser5_truncation(const std::vector<double>& series) {
     for (std::size_t k = 0; k < batch; ++k) s += series[b * batch + k];
     means[b] = s / batch;
   }
-  // Suffix sums give each truncation's mean and variance in O(1).
-  std::vector<double> sum(nb + 1, 0.0), sum2(nb + 1, 0.0);
-  for (std::size_t b = nb; b-- > 0;) {
-    sum[b] = sum[b + 1] + means[b];
-    sum2[b] = sum2[b + 1] + means[b] * means[b];
-  }
-  std::size_t best = 0;
-  double best_score = INFINITY;
-  for (std::size_t d = 0; d <= nb / 2; ++d) {
+  // Each truncation's sum of squares by Welford's update, adding batches from the end: O(1)
+  // each, without the cancellation of sum x^2 - m mean^2, which on a constant series (a
+  // velocity-driven tracer) left round-off to pick the cut.
+  std::vector<double> score(nb / 2 + 1);
+  double mean = 0.0, ss = 0.0;
+  for (std::size_t d = nb; d-- > 0;) {
     const double m = static_cast<double>(nb - d);
-    const double mean = sum[d] / m;
-    const double ss = sum2[d] - m * mean * mean;
-    const double score = ss / (m * m);
-    if (score < best_score) {
-      best_score = score;
-      best = d;
-    }
+    const double delta = means[d] - mean;
+    mean += delta / m;
+    ss += delta * (means[d] - mean);
+    if (d <= nb / 2) score[d] = ss / (m * m);
   }
+  std::size_t best = 0;  // the first minimum
+  for (std::size_t d = 1; d <= nb / 2; ++d)
+    if (score[d] < score[best]) best = d;
   return best * batch;
 }
 

@@ -8,7 +8,8 @@ namespace dragsim {
 
 // MSER-5 (White 1997): batch the series into means of 5, and choose the truncation d that
 // minimises the squared standard error of the remaining batches, sum (x - mean)^2 / (n-d)^2,
-// searched over the first half only. Returns the first steady sample index.
+// searched over the first half only (the first of equal minima). Returns the first steady
+// sample index; 0 for fewer than 20 samples.
 std::size_t mser5_truncation(const std::vector<double>& series);
 
 // The sample standard deviation (n - 1 in the denominator) of independent values, such as

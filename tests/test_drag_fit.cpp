@@ -7,9 +7,11 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <iterator>
 #include <nlohmann/json.hpp>
 
 #include "engine/rng.hpp"
+#include "replay/statistics.hpp"
 #include "tools/src/drag_fit.hpp"
 
 namespace fs = std::filesystem;
@@ -43,30 +45,40 @@ TEST(DragFit, DensityFitRecoversF0AndAlphaAndAgreesWithScipy) {
   ASSERT_TRUE(fit.ok);
   EXPECT_NEAR(fit.yield_force / yield_of(0.82), 1.0, 0.01);
   EXPECT_NEAR(fit.alpha / alpha_of(0.82), 1.0, 0.01);
-  if (!fs::exists("/usr/bin/python3")) GTEST_SKIP() << "no /usr/bin/python3: scipy cross-check skipped";
+  // The cross-check must run: a missing interpreter or scipy is a failure, not a skip
+  // (tools/setup.sh installs python3-scipy).
+  ASSERT_TRUE(fs::exists("/usr/bin/python3")) << "no /usr/bin/python3: cannot cross-check against scipy";
   const fs::path data = fs::temp_directory_path() / ("dragsim_fit_" + std::to_string(getpid()) + ".csv");
   {
     std::ofstream out(data);
     out.precision(17);
     for (const DragPoint& d : points) out << d.force << "," << d.speed << "," << d.speed_error << "\n";
   }
+  // Each import on its own, so that the message names the one that failed.
   const std::string script =
-      "import numpy as np, sys\n"
-      "from scipy.optimize import curve_fit\n"
+      "import sys\n"
+      "try:\n    import numpy as np\nexcept Exception as e:\n    sys.exit('import numpy failed: %s' % e)\n"
+      "try:\n    from scipy.optimize import curve_fit\n"
+      "except Exception as e:\n    sys.exit('from scipy.optimize import curve_fit failed: %s' % e)\n"
       "d = np.loadtxt(sys.argv[1], delimiter=',')\n"
       "f = lambda F, F0, a: np.sqrt(np.maximum(F - F0, 0) / a)\n"
       "p, _ = curve_fit(f, d[:,0], d[:,1], p0=[" + std::to_string(fit.yield_force * 0.9) + "," +
       std::to_string(fit.alpha * 1.1) + "], sigma=d[:,2], xtol=1e-14, ftol=1e-14, maxfev=100000)\n"
       "print('%.17g %.17g' % (p[0], p[1]))\n";
-  const fs::path py = data.string() + ".py";
+  const fs::path py = data.string() + ".py", err = data.string() + ".err";
   std::ofstream(py) << script;
-  FILE* p = popen(("/usr/bin/python3 " + py.string() + " " + data.string() + " 2>/dev/null").c_str(), "r");
+  FILE* p = popen(("/usr/bin/python3 " + py.string() + " " + data.string() + " 2>" + err.string()).c_str(), "r");
+  ASSERT_NE(p, nullptr) << "cannot start /usr/bin/python3";
   double f0 = NAN, alpha = NAN;
   const int got = std::fscanf(p, "%lf %lf", &f0, &alpha);
-  pclose(p);
+  const int status = pclose(p);
+  std::ifstream err_in(err);
+  const std::string errors{std::istreambuf_iterator<char>(err_in), std::istreambuf_iterator<char>()};
   fs::remove(data);
   fs::remove(py);
-  if (got != 2) GTEST_SKIP() << "scipy not available: cross-check skipped";
+  fs::remove(err);
+  const bool ran = WIFEXITED(status) && WEXITSTATUS(status) == 0 && got == 2;
+  ASSERT_TRUE(ran) << "the scipy cross-check (/usr/bin/python3) did not run: " << errors;
   EXPECT_NEAR(fit.yield_force / f0, 1.0, 1e-6);
   EXPECT_NEAR(fit.alpha / alpha, 1.0, 1e-6);
 }
@@ -87,14 +99,19 @@ TEST(DragFit, JointCriticalFitRecoversPhiCAndBothExponents) {
 }
 
 // `dragsim fit` over run directories (their summary.json) writes the tables with bootstrap
-// error bars.
+// error bars of the right size: the spread of each fitted parameter over 100 fresh draws of
+// the injected noise (the true sampling error) against the bootstrap's, which resamples the
+// 12 runs of each density. With 12 runs and 2 parameters per density a bootstrap error is about
+// as good as an sd from 10 degrees of freedom, 1/sqrt(20) = 22% (plus 5% from 200 resamples
+// and 7% from the 100 reference draws): a factor 3 either way, ln 3 = 1.1, is over 4 sigma.
 TEST(DragFit, CommandReadsSummariesAndWritesErrorBars) {
+  const std::vector<double> phis = {0.80, 0.81, 0.82, 0.83, 0.835};
   const fs::path root = fs::temp_directory_path() / ("dragsim_fitcmd_" + std::to_string(getpid()));
   fs::remove_all(root);
   Rng rng(5);
   std::vector<std::string> dirs;
   int n = 0;
-  for (double phi : {0.80, 0.81, 0.82, 0.83, 0.835})
+  for (double phi : phis)
     for (const DragPoint& d : synthetic(phi, rng, 2)) {
       const fs::path dir = root / ("run" + std::to_string(n++));
       fs::create_directories(dir);
@@ -109,11 +126,42 @@ TEST(DragFit, CommandReadsSummariesAndWritesErrorBars) {
   ASSERT_EQ(std::system((cmd + " >/dev/null 2>&1").c_str()), 0);
   std::ifstream in(root / "fit.json");
   const auto j = nlohmann::json::parse(in);
-  EXPECT_NEAR(j.at("critical").at("phi_c").get<double>(), kPhiC, 0.003);
-  EXPECT_TRUE(j.at("critical").at("beta_err").is_number());
-  EXPECT_EQ(j.at("densities").size(), 5u);
-  EXPECT_TRUE(j.at("densities")[0].at("F0_err").is_number());
   fs::remove_all(root);
+  EXPECT_NEAR(j.at("critical").at("phi_c").get<double>(), kPhiC, 0.003);
+  ASSERT_EQ(j.at("densities").size(), phis.size());
+
+  // The true sampling error: the same design, fresh noise.
+  std::vector<std::vector<double>> f0(phis.size()), alpha(phis.size());
+  std::vector<double> phi_c, beta, beta_prime;
+  for (int r = 0; r < 100; ++r) {
+    Rng draw(1000 + r);
+    std::vector<DensityFit> fits;
+    for (std::size_t k = 0; k < phis.size(); ++k) {
+      fits.push_back(fit_density(synthetic(phis[k], draw, 2), 0.09, 0.31));
+      ASSERT_TRUE(fits.back().ok) << "draw " << r << ", phi " << phis[k];
+      f0[k].push_back(fits.back().yield_force);
+      alpha[k].push_back(fits.back().alpha);
+    }
+    const CriticalFit c = fit_critical(fits);
+    ASSERT_TRUE(c.ok) << "draw " << r;
+    phi_c.push_back(c.phi_c);
+    beta.push_back(c.beta);
+    beta_prime.push_back(c.beta_prime);
+  }
+  auto check = [](const nlohmann::json& value, const std::vector<double>& draws, const std::string& what) {
+    ASSERT_TRUE(value.is_number()) << what << " = " << value;
+    const double bootstrap = value.get<double>(), truth = sample_standard_deviation(draws);
+    EXPECT_GT(bootstrap, 0.0) << what;
+    EXPECT_LT(std::fabs(std::log(bootstrap / truth)), std::log(3.0))
+        << what << ": bootstrap " << bootstrap << ", spread over fresh noise " << truth;
+  };
+  for (std::size_t k = 0; k < phis.size(); ++k) {
+    check(j.at("densities")[k].at("F0_err"), f0[k], "F0_err at phi " + std::to_string(phis[k]));
+    check(j.at("densities")[k].at("alpha_err"), alpha[k], "alpha_err at phi " + std::to_string(phis[k]));
+  }
+  check(j.at("critical").at("phi_c_err"), phi_c, "phi_c_err");
+  check(j.at("critical").at("beta_err"), beta, "beta_err");
+  check(j.at("critical").at("beta_prime_err"), beta_prime, "beta_prime_err");
 }
 
 // Below the plate's Coulomb force (mu M g = 7.2e-5 for a D = 6 tracer at mu = 1e-3) the

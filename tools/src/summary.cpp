@@ -24,6 +24,40 @@ namespace {
 Json number_or_null(double v) { return std::isfinite(v) ? Json(v) : Json(nullptr); }
 }  // namespace
 
+Motion classify_motion(const std::vector<double>& speed, std::size_t begin, double rest_threshold) {
+  const std::size_t end = speed.size();
+  std::size_t resting = 0;
+  for (std::size_t k = begin; k < end; ++k) resting += speed[k] < rest_threshold;
+  const double share = end > begin ? static_cast<double>(resting) / (end - begin) : NAN;
+  const char* name = !std::isfinite(share) ? "unknown"
+                     : share < 0.1         ? "flowing"
+                     : share > 0.9         ? "stuck"
+                                           : "stick-slip";
+  return {name, share};
+}
+
+MomentumBalance momentum_balance(const std::vector<double>& wall_fx, const std::vector<double>& plate_fx,
+                                 std::size_t begin, double fex, double plate_capacity, bool has_walls,
+                                 double wall_friction) {
+  const std::size_t end = wall_fx.size();
+  MomentumBalance b;
+  b.f_ex = -fex;
+  b.wall_x = block_average(wall_fx, begin, end).mean;
+  b.plate_x = block_average(plate_fx, begin, end).mean;
+  b.residual_x = -fex + b.wall_x + b.plate_x;
+  if (end <= begin)
+    b.flag = "no samples: nothing to judge (the run has no steps yet)";
+  else if ((!has_walls || wall_friction == 0.0) && fex > plate_capacity)
+    b.flag = "F_ex exceeds what the plate can take (mu g sum m = " + std::to_string(plate_capacity) +
+             ") and no wall takes x-momentum: the bed accelerates, there is no steady state";
+  else if (fex > 0.0 && std::fabs(b.residual_x) > 0.1 * fex)
+    b.flag = "not steady: the x-forces on the bed do not balance (residual over 10% of F_ex); the bed is still "
+             "accelerating, so run longer or check the sinks";
+  else
+    b.flag = "ok";
+  return b;
+}
+
 std::string write_summary(const Simulation& sim, const Scenario& scenario, const RunDirectory& dir,
                           const RunRecord& record, const LoopStats& stats) {
   const Model& model = sim.model();
@@ -32,9 +66,10 @@ std::string write_summary(const Simulation& sim, const Scenario& scenario, const
   const AreaFraction phi = area_fraction(sim.bodies(), has_tracer, model.box_x, model.box_y);
 
   // Steady window: MSER-5 on the tracer speed; means and block errors over it.
-  std::vector<double> v_lab, v_rel, drag, wall, plate;
+  std::vector<double> v_lab, v_rel, drag, wall, plate, speed;
   for (const TracerRow& s : rows) {
     v_lab.push_back(-s.vx);
+    speed.push_back(std::hypot(s.vx, s.vy));
     v_rel.push_back(-(s.vx - s.grains_vx));
     drag.push_back(s.fx_contact);
     wall.push_back(s.wall_fx);
@@ -43,7 +78,6 @@ std::string write_summary(const Simulation& sim, const Scenario& scenario, const
   const std::size_t begin = mser5_truncation(v_lab), end = rows.size();
   const BlockMean V = block_average(v_lab, begin, end), Vr = block_average(v_rel, begin, end);
   const BlockMean F = block_average(drag, begin, end);
-  const BlockMean W = block_average(wall, begin, end), P = block_average(plate, begin, end);
 
   // Effective restitution of each pair type (MODEL.md table).
   const double ms = std::pow(scenario.real("grains.small_diameter"), 2);
@@ -92,18 +126,11 @@ std::string write_summary(const Simulation& sim, const Scenario& scenario, const
         {"blocks", V.blocks},
         {"method", "MSER-5 truncation of the tracer speed series (White 1997), then the mean and the standard "
                    "error from 16 equal blocks of the remaining samples"}};
-    // Motion near the yield force: the share of steady samples in which the tracer is at
-    // rest (speed below 1e-4 d/tau, i.e. held by static friction). Under 10%: flowing; over
-    // 90%: stuck; between: stick-slip. Only flowing runs give a steady mean for the drag law.
-    std::size_t resting = 0;
-    for (std::size_t k = begin; k < end; ++k)
-      resting += std::hypot(rows[k].vx, rows[k].vy) < 1e-4;
-    const double rest_share = end > begin ? static_cast<double>(resting) / (end - begin) : NAN;
-    tracer["motion"] = !std::isfinite(rest_share) ? "unknown"
-                       : rest_share < 0.1         ? "flowing"
-                       : rest_share > 0.9         ? "stuck"
-                                                  : "stick-slip";
-    tracer["resting_fraction"] = number_or_null(rest_share);
+    // Motion near the yield force, at rest meaning below 1e-4 d/tau. Only flowing runs give a
+    // steady mean for the drag law.
+    const Motion motion = classify_motion(speed, begin, 1e-4);
+    tracer["motion"] = motion.name;
+    tracer["resting_fraction"] = number_or_null(motion.resting_fraction);
     summary["tracer"] = tracer;
 
     const bool frictional = model.frictional_grains();
@@ -128,28 +155,21 @@ std::string write_summary(const Simulation& sim, const Scenario& scenario, const
            << F.mean / (phi.nominal * Vr.mean * Vr.mean) << "\n";
   }
   {
-    Json balance;
-    balance["F_ex"] = -fex;
-    balance["wall_tangential_x"] = number_or_null(W.mean);
-    balance["plate_friction_x"] = number_or_null(P.mean);
-    balance["residual_x"] = number_or_null(-fex + W.mean + P.mean);
-    balance["meaning"] = "time means over the steady window of the x-forces on the whole bed; in a steady state "
-                         "they sum to zero";
-    std::string flag = "ok";
     double total_mass = 0.0;
     for (double m : sim.bodies().mass) total_mass += m;
     const double plate_capacity = model.plate_friction * model.gravity * total_mass;
-    if (end <= begin)
-      flag = "no samples: nothing to judge (the run has no steps yet)";
-    else if ((!model.has_walls() || model.wall_friction == 0.0) && fex > plate_capacity)
-      flag = "F_ex exceeds what the plate can take (mu g sum m = " + std::to_string(plate_capacity) +
-             ") and no wall takes x-momentum: the bed accelerates, there is no steady state";
-    else if (fex > 0.0 && std::fabs(-fex + W.mean + P.mean) > 0.1 * fex)
-      flag = "not steady: the x-forces on the bed do not balance (residual over 10% of F_ex); the bed is still "
-             "accelerating, so run longer or check the sinks";
-    balance["flag"] = flag;
+    const MomentumBalance mb =
+        momentum_balance(wall, plate, begin, fex, plate_capacity, model.has_walls(), model.wall_friction);
+    Json balance;
+    balance["F_ex"] = mb.f_ex;
+    balance["wall_tangential_x"] = number_or_null(mb.wall_x);
+    balance["plate_friction_x"] = number_or_null(mb.plate_x);
+    balance["residual_x"] = number_or_null(mb.residual_x);
+    balance["meaning"] = "time means over the steady window of the x-forces on the whole bed; in a steady state "
+                         "they sum to zero";
+    balance["flag"] = mb.flag;
     summary["momentum_balance"] = balance;
-    report << "momentum balance: " << flag;
+    report << "momentum balance: " << mb.flag;
   }
   summary["effective_restitution"] = restitution;
   summary["contact_time_small_small"] = contact_duration(model.normal_stiffness, model.normal_damping, 0.5 * ms);
