@@ -31,6 +31,12 @@ find_package(nlohmann_json REQUIRED)
 find_package(HDF5 REQUIRED COMPONENTS C)
 find_package(PkgConfig)
 find_package(CapnProto REQUIRED)
+# Debian's libxxhash (libxxhash-dev): the state digest and the checkpoint checksums are XXH64.
+find_path(XXHASH_INCLUDE_DIR xxhash.h REQUIRED)
+find_library(XXHASH_LIBRARY xxhash REQUIRED)
+add_library(dragsim_xxhash INTERFACE)
+target_include_directories(dragsim_xxhash SYSTEM INTERFACE ${XXHASH_INCLUDE_DIR})
+target_link_libraries(dragsim_xxhash INTERFACE ${XXHASH_LIBRARY})
 
 file(GLOB ENGINE_SOURCES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/engine/*.cpp)
 # The AVX2 pair loop is chosen at run time (engine/pair_forces.hpp); only its file gets
@@ -46,8 +52,14 @@ else()
 endif()
 add_library(dragsim_engine STATIC ${ENGINE_SOURCES})
 target_include_directories(dragsim_engine PUBLIC ${CMAKE_SOURCE_DIR})
-target_link_libraries(dragsim_engine PUBLIC OpenMP::OpenMP_CXX)
+target_link_libraries(dragsim_engine PUBLIC OpenMP::OpenMP_CXX PRIVATE dragsim_xxhash)
 target_compile_definitions(dragsim_engine PRIVATE DRAGSIM_AVX2_KERNEL=${DRAGSIM_AVX2_KERNEL})
+# The source version (git commit, modified or not) is looked up at every build.
+add_custom_target(dragsim_source_version
+  COMMAND ${CMAKE_COMMAND} -DSOURCE_DIR=${CMAKE_SOURCE_DIR} -DOUT=${CMAKE_BINARY_DIR}/generated/source_version.h
+          -P ${CMAKE_SOURCE_DIR}/tools/source_version.cmake
+  BYPRODUCTS ${CMAKE_BINARY_DIR}/generated/source_version.h)
+
 add_subdirectory(checkpoint)
 add_subdirectory(replay)
 
@@ -59,15 +71,7 @@ add_library(dragsim_app STATIC ${TOOLS_SOURCES})
 target_link_libraries(dragsim_app PUBLIC Eigen3::Eigen dragsim_replay tomlplusplus::tomlplusplus
                       nlohmann_json::nlohmann_json)
 
-# The source version (git commit, modified or not) is looked up at every build.
-add_custom_target(dragsim_source_version
-  COMMAND ${CMAKE_COMMAND} -DSOURCE_DIR=${CMAKE_SOURCE_DIR} -DOUT=${CMAKE_BINARY_DIR}/generated/source_version.h
-          -P ${CMAKE_SOURCE_DIR}/tools/source_version.cmake
-  BYPRODUCTS ${CMAKE_BINARY_DIR}/generated/source_version.h)
-
 add_executable(dragsim tools/src/main.cpp)
-add_dependencies(dragsim dragsim_source_version)
-target_include_directories(dragsim PRIVATE ${CMAKE_BINARY_DIR}/generated)
 target_compile_definitions(dragsim PRIVATE DRAGSIM_VERSION="${PROJECT_VERSION}")
 target_link_libraries(dragsim PRIVATE dragsim_app CLI11::CLI11)
 set_target_properties(dragsim PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR})

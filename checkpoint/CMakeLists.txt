@@ -40,14 +40,16 @@ set(DRAGSIM_HDF5_PLUGIN_DIR "${CMAKE_BINARY_DIR}/hdf5_plugins")
 # What a restart reads: the checkpoint file and its envelope, the stored scenario's schema,
 # the run directory's layout, the one restore and the one crash-safe write.
 add_library(dragsim_checkpoint STATIC checkpoint.cpp envelope.cpp zstd_filter.c atomic_file.cpp restore.cpp
-            run_directory.cpp scenario.cpp)
+            run_directory.cpp scenario.cpp source_version.cpp digest_text.cpp)
+add_dependencies(dragsim_checkpoint dragsim_source_version)
+target_include_directories(dragsim_checkpoint PRIVATE ${CMAKE_BINARY_DIR}/generated)
 target_include_directories(dragsim_checkpoint PUBLIC ${CMAKE_SOURCE_DIR})
 target_include_directories(dragsim_checkpoint SYSTEM PUBLIC ${HDF5_INCLUDE_DIRS})
 target_compile_definitions(dragsim_checkpoint PRIVATE DRAGSIM_CXX_FLAGS="${_ckpt_flags}"
   # Public so the tests can point h5py and h5dump at the plugin.
   PUBLIC DRAGSIM_HDF5_PLUGIN_DIR="${DRAGSIM_HDF5_PLUGIN_DIR}" ${HDF5_DEFINITIONS})
 target_link_libraries(dragsim_checkpoint PUBLIC dragsim_engine ${HDF5_C_LIBRARIES} nlohmann_json::nlohmann_json
-                      tomlplusplus::tomlplusplus PRIVATE dragsim_zstd)
+                      tomlplusplus::tomlplusplus PRIVATE dragsim_zstd dragsim_xxhash)
 
 # The same filter as a plugin that libhdf5 dlopens: HDF5_PLUGIN_PATH=<build>/hdf5_plugins.
 add_library(h5zstd_plugin MODULE zstd_filter.c)

@@ -521,7 +521,36 @@ std::string build_fingerprint() {
   f += "; fma-isa";  // FMA instructions available (contraction is still off by flag)
 #endif
   while (!f.empty() && f.back() == ' ') f.pop_back();
+  // The state digest's function is part of what a file's digests mean: XXH64 over the
+  // layout in README "Checking a digest by hand" since 2026-12-15 (files before have none).
+  f += "; state-digest xxh64";
   return f;
+}
+
+std::string arithmetic_contract(const std::string& fingerprint) {
+  // The fields are "; "-separated; the compiler's name and version, and the optimisation
+  // level among the flags, do not fix the bits (-ffp-contract=off and no fast-math do).
+  std::string contract, field;
+  std::size_t at = 0;
+  while (at <= fingerprint.size()) {
+    const std::size_t end = std::min(fingerprint.find("; ", at), fingerprint.size());
+    field = fingerprint.substr(at, end - at);
+    at = end + 2;
+    if (field.rfind("gcc ", 0) == 0 || field.rfind("clang ", 0) == 0 || field == "unknown compiler") continue;
+    if (field.rfind("flags ", 0) == 0) {
+      std::string kept = "flags";
+      std::size_t p = 6;
+      while (p < field.size()) {
+        const std::size_t q = std::min(field.find(' ', p), field.size());
+        const std::string flag = field.substr(p, q - p);
+        if (!flag.empty() && flag.rfind("-O", 0) != 0) kept += " " + flag;
+        p = q + 1;
+      }
+      field = kept;
+    }
+    contract += (contract.empty() ? "" : "; ") + field;
+  }
+  return contract;
 }
 
 void register_zstd_filter() { init_hdf5(); }

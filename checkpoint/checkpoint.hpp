@@ -35,6 +35,12 @@ struct Checkpoint {
 // Format version, endianness, type sizes, compiler and the flags that fix the bits.
 std::string build_fingerprint();
 
+// The part of a fingerprint that fixes the bits: the format version, the byte order and
+// type sizes, the flags but the optimisation level, and the FPU mode; not the compiler's
+// name or version (g++ and clang++ builds give the same bits: tests/compare_compilers.sh).
+// Two builds with the same contract replay each other's files bitwise, or the digests say not.
+std::string arithmetic_contract(const std::string& fingerprint);
+
 // Registers the zstd filter (id 32015) with libhdf5; idempotent.
 void register_zstd_filter();
 

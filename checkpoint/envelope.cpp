@@ -6,6 +6,7 @@
 #include <fcntl.h>
 #include <sys/stat.h>
 #include <unistd.h>
+#include <xxhash.h>
 
 #include <algorithm>
 #include <array>
@@ -29,74 +30,9 @@ constexpr std::uint32_t kEnvelopeVersion = 1;
 constexpr std::size_t kUserBlock = 512;
 constexpr std::size_t kChecksumOffset = 32, kHeaderChecksumOffset = 40;
 
-// ---- XXH64 (Yann Collet's xxHash, 64-bit), streaming; libzstd does not export its copy.
-class Xxh64 {
- public:
-  void update(const unsigned char* p, std::size_t n) {
-    total_ += n;
-    if (fill_ + n < 32) {
-      std::memcpy(buffer_ + fill_, p, n);
-      fill_ += n;
-      return;
-    }
-    if (fill_ > 0) {
-      const std::size_t take = 32 - fill_;
-      std::memcpy(buffer_ + fill_, p, take);
-      consume_stripe(buffer_);
-      p += take;
-      n -= take;
-      fill_ = 0;
-    }
-    for (; n >= 32; p += 32, n -= 32) consume_stripe(p);
-    std::memcpy(buffer_, p, n);
-    fill_ = n;
-  }
-
-  std::uint64_t digest() const {
-    std::uint64_t h;
-    if (total_ >= 32) {
-      h = rotl(v_[0], 1) + rotl(v_[1], 7) + rotl(v_[2], 12) + rotl(v_[3], 18);
-      for (std::uint64_t v : v_) h = (h ^ round(0, v)) * P1 + P4;
-    } else {
-      h = P5;  // seed 0
-    }
-    h += total_;
-    const unsigned char* p = buffer_;
-    std::size_t n = fill_;
-    for (; n >= 8; p += 8, n -= 8) h = rotl(h ^ round(0, load64(p)), 27) * P1 + P4;
-    if (n >= 4) {
-      h = rotl(h ^ (std::uint64_t{load32(p)} * P1), 23) * P2 + P3;
-      p += 4;
-      n -= 4;
-    }
-    for (; n > 0; ++p, --n) h = rotl(h ^ (*p * P5), 11) * P1;
-    h ^= h >> 33;
-    h *= P2;
-    h ^= h >> 29;
-    h *= P3;
-    h ^= h >> 32;
-    return h;
-  }
-
- private:
-  static constexpr std::uint64_t P1 = 11400714785074694791ULL, P2 = 14029467366897019727ULL,
-                                 P3 = 1609587929392839161ULL, P4 = 9650029242287828579ULL,
-                                 P5 = 2870177450012600261ULL;
-  static std::uint64_t rotl(std::uint64_t x, int r) { return (x << r) | (x >> (64 - r)); }
-  static std::uint64_t round(std::uint64_t acc, std::uint64_t in) { return rotl(acc + in * P2, 31) * P1; }
-  static std::uint32_t load32(const unsigned char* p) {
-    return std::uint32_t{p[0]} | std::uint32_t{p[1]} << 8 | std::uint32_t{p[2]} << 16 | std::uint32_t{p[3]} << 24;
-  }
-  static std::uint64_t load64(const unsigned char* p) { return load32(p) | std::uint64_t{load32(p + 4)} << 32; }
-  void consume_stripe(const unsigned char* p) {
-    for (int k = 0; k < 4; ++k) v_[k] = round(v_[k], load64(p + 8 * k));
-  }
-
-  std::uint64_t v_[4] = {P1 + P2, P2, 0, 0 - P1};
-  unsigned char buffer_[32] = {};
-  std::size_t fill_ = 0;
-  std::uint64_t total_ = 0;
-};
+// XXH64 (seed 0) of n bytes, from Debian's libxxhash: the same algorithm as the hand-written
+// copy it replaces, so every checkpoint's checksums keep their values.
+std::uint64_t xxh64(const unsigned char* p, std::size_t n) { return XXH64(p, n, 0); }
 
 void put_le(unsigned char* p, std::uint64_t v, int bytes) {
   for (int k = 0; k < bytes; ++k) p[k] = static_cast<unsigned char>(v >> (8 * k));
@@ -134,9 +70,7 @@ bool read_at(int fd, unsigned char* p, std::size_t n, off_t offset) {
 
 std::uint64_t header_checksum(std::array<unsigned char, kUserBlock> header) {
   std::memset(header.data() + kHeaderChecksumOffset, 0, 8);
-  Xxh64 h;
-  h.update(header.data(), header.size());
-  return h.digest();
+  return xxh64(header.data(), header.size());
 }
 
 }  // namespace
@@ -186,9 +120,8 @@ std::vector<unsigned char> load_verified(const std::string& path) {
   if (size > length)
     throw CheckpointError("checkpoint " + path + " has " + std::to_string(size) + " bytes but its header says " +
                           std::to_string(length) + ": trailing data, the file is damaged");
-  Xxh64 h;
-  h.update(bytes.data() + kUserBlock, static_cast<std::size_t>(length) - kUserBlock);
-  if (h.digest() != get_le(header.data() + kChecksumOffset, 8))
+  if (xxh64(bytes.data() + kUserBlock, static_cast<std::size_t>(length) - kUserBlock) !=
+      get_le(header.data() + kChecksumOffset, 8))
     throw CheckpointError("checkpoint " + path + ": checksum mismatch, the file is damaged");
   return bytes;
 }
@@ -204,9 +137,7 @@ void seal(std::vector<unsigned char>& image) {
   put_le(header + 16, kEnvelopeVersion, 4);
   put_le(header + 20, kUserBlock, 4);
   put_le(header + 24, image.size(), 8);
-  Xxh64 body;
-  body.update(image.data() + kUserBlock, image.size() - kUserBlock);
-  put_le(header + kChecksumOffset, body.digest(), 8);
+  put_le(header + kChecksumOffset, xxh64(image.data() + kUserBlock, image.size() - kUserBlock), 8);
   std::array<unsigned char, kUserBlock> copy;
   std::memcpy(copy.data(), header, kUserBlock);
   put_le(header + kHeaderChecksumOffset, header_checksum(copy), 8);

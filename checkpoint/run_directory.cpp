@@ -45,6 +45,7 @@ void RunDirectory::write_record(const RunRecord& r) const {
   j["branched_at_step"] = r.branched_at_step;
   j["branched_digest"] = r.branched_digest;
   j["initial_state"] = r.initial_state;
+  j["source_version"] = r.source_version;
   write_file_atomically(record(), j.dump(2) + "\n");
 }
 
@@ -60,6 +61,7 @@ RunRecord RunDirectory::read_record() const {
     r.branched_at_step = j.at("branched_at_step").get<long>();
     r.branched_digest = j.at("branched_digest").get<std::string>();
     r.initial_state = j.value("initial_state", nlohmann::json::object());
+    r.source_version = j.value("source_version", std::string());  // runs before 2026-12-15 lack it
     return r;
   } catch (const std::exception& e) {
     throw InputError(record().string() + " is damaged: " + e.what());

@@ -17,6 +17,7 @@ struct RunRecord {
   long branched_at_step = -1;
   std::string branched_digest;
   nlohmann::json initial_state = nlohmann::json::object();  // how the start state was made
+  std::string source_version;    // the sources of the build that made the run (source_version.hpp)
 };
 
 class RunDirectory {

@@ -11,6 +11,7 @@
 #include "checkpoint/errors.hpp"
 #include "checkpoint/restore.hpp"
 #include "checkpoint/run_directory.hpp"
+#include "checkpoint/source_version.hpp"
 #include "engine/simulation.hpp"
 #include "replay/event_stream.hpp"
 
@@ -30,6 +31,15 @@ std::map<long, std::uint64_t> stream_digests(const RunDirectory& dir, std::strin
   return digests;
 }
 
+// The fingerprint the run's first checkpoint records (damage is reported by the loop below).
+std::string read_checkpoint_meta_or_note(const std::string& path) {
+  try {
+    return read_checkpoint_meta(path).fingerprint;
+  } catch (const CheckpointError&) {
+    return "(unreadable: " + path + ")";
+  }
+}
+
 }  // namespace
 
 int audit_command(const std::string& dir_path, int threads) {
@@ -40,8 +50,13 @@ int audit_command(const std::string& dir_path, int threads) {
   std::string note;
   const std::map<long, std::uint64_t> digests = stream_digests(dir, note);
   if (!note.empty()) std::printf("note: %s\n", note.c_str());
-  // Every file must be whole and from this build before any interval is re-run.
-  const std::string here = build_fingerprint();
+  // Every file must be whole, and from a build with this build's arithmetic contract,
+  // before any interval is re-run; then the digests decide (another compiler is fine).
+  const std::string here = build_fingerprint(), contract = arithmetic_contract(here);
+  const RunRecord record = fs::exists(dir.record()) ? dir.read_record() : RunRecord{};
+  std::printf("audit: run made by  %s\n       run's build   %s\n       this source   %s\n       this build    %s\n",
+              record.source_version.empty() ? "(not recorded)" : record.source_version.c_str(),
+              read_checkpoint_meta_or_note(all.front().second.string()).c_str(), source_version(), here.c_str());
   for (const auto& [step, path] : all) {
     CheckpointMeta meta;
     try {
@@ -50,9 +65,12 @@ int audit_command(const std::string& dir_path, int threads) {
       std::printf("audit: FAILED: checkpoint %s is damaged: %s\n", path.c_str(), e.what());
       return 2;
     }
-    if (meta.fingerprint != here) {
-      std::printf("audit: CANNOT REPLAY: %s was written by a build that cannot replay it bitwise here\n"
+    if (arithmetic_contract(meta.fingerprint) != contract) {
+      std::printf("audit: CANNOT REPLAY: %s was written under another arithmetic contract (format, byte order, "
+                  "type sizes, flags or FPU mode), so this build cannot replay it bitwise\n"
                   "  file:  %s\n  this:  %s\n", path.c_str(), meta.fingerprint.c_str(), here.c_str());
+      if (meta.fingerprint.find("state-digest ") == std::string::npos)
+        std::printf("  (the file predates the XXH64 state digest of 2026-12-15: audit it with the build that made it)\n");
       return 2;
     }
     auto logged = digests.find(meta.step);

@@ -138,11 +138,12 @@ void encode_event(std::string& out, const Event& event) {
   append_message(out, message);
 }
 
-std::string encode_header(const std::string& fingerprint) {
+std::string encode_header(const std::string& fingerprint, const std::string& provenance) {
   capnp::MallocMessageBuilder message;
   auto h = message.initRoot<wire::Header>();
   h.setFormatVersion(kFormatVersion);
   h.setFingerprint(fingerprint);
+  h.setProvenance(provenance);
   std::string out;
   append_message(out, message);
   return out;
@@ -385,7 +386,8 @@ struct EventWriter::Impl {
   }
 };
 
-EventWriter::EventWriter(const std::string& path, const std::string& fingerprint, std::uint64_t resume_offset)
+EventWriter::EventWriter(const std::string& path, const std::string& fingerprint, std::uint64_t resume_offset,
+                         const std::string& provenance)
     : impl_(new Impl) {
   try {
     Impl& s = *impl_;
@@ -398,7 +400,7 @@ EventWriter::EventWriter(const std::string& path, const std::string& fingerprint
     if (resume_offset == 0) {
       s.fd = ::open(path.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
       if (s.fd < 0) throw EventStreamError("cannot create event stream '" + path + "': " + errno_text(errno));
-      const std::string start = magic_frame() + compress_frame(s.cctx, encode_header(fingerprint));
+      const std::string start = magic_frame() + compress_frame(s.cctx, encode_header(fingerprint, provenance));
       write_all_and_sync(s.fd, path, start);
       s.offset = start.size();
       return;
@@ -529,7 +531,7 @@ StreamContents scan_event_stream(const std::string& path, const std::function<vo
     return stop(header.status == FrameStatus::truncated ? StreamTail::truncated : StreamTail::corrupt,
                 header.problem + " (stream header)");
   std::size_t headers = 0;
-  std::string fingerprint;
+  std::string fingerprint, provenance;
   std::string problem = for_each_message(
       as_words(header.content),
       [&](capnp::MessageReader& m) -> std::string {
@@ -537,6 +539,7 @@ StreamContents scan_event_stream(const std::string& path, const std::function<vo
         if (h.getFormatVersion() != kFormatVersion)
           return "format version " + std::to_string(h.getFormatVersion()) + " in the header";
         fingerprint = h.getFingerprint();
+        if (h.hasProvenance()) provenance = h.getProvenance();  // streams before 2026-12-15 have none
         ++headers;
         return {};
       });
@@ -544,6 +547,7 @@ StreamContents scan_event_stream(const std::string& path, const std::function<vo
   if (!problem.empty())
     return stop(StreamTail::corrupt, "corrupt stream header at byte " + std::to_string(magic.size()) + ": " + problem);
   c.fingerprint = std::move(fingerprint);
+  c.provenance = std::move(provenance);
   c.frame_ends.push_back(header.end);
   c.valid_bytes = header.end;
 

@@ -47,7 +47,9 @@ class EventWriter {
  public:
   // Creates `path` (truncating), or with `resume_offset` > 0 opens an existing stream,
   // cuts it back to that byte offset (which must be a frame boundary) and appends.
-  EventWriter(const std::string& path, const std::string& fingerprint, std::uint64_t resume_offset = 0);
+  // `provenance` (JSON text) goes into the header of a new stream; a resumed one keeps its own.
+  EventWriter(const std::string& path, const std::string& fingerprint, std::uint64_t resume_offset = 0,
+              const std::string& provenance = "");
   ~EventWriter();
   EventWriter(const EventWriter&) = delete;
   EventWriter& operator=(const EventWriter&) = delete;
@@ -71,6 +73,7 @@ enum class StreamTail { clean, truncated, corrupt };
 
 struct StreamContents {
   std::string fingerprint;          // from the header frame
+  std::string provenance;           // from the header frame: JSON, or empty
   std::vector<Event> events;        // the longest valid prefix
   std::vector<std::uint64_t> frame_ends;  // byte offset after each valid frame
   std::uint64_t valid_bytes = 0;    // length of the valid prefix

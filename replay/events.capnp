@@ -10,6 +10,7 @@ $Cxx.namespace("dragsim::wire");
 struct Header {
   formatVersion @0 :UInt32;
   fingerprint @1 :Text;     # build fingerprint of the writer
+  provenance @2 :Text;      # JSON: the writer's source version, the scenario's hash, the branch parent
 }
 
 # Begin or end of a contact between two bodies (wall ids: kBottomWallId, kTopWallId).

@@ -30,8 +30,10 @@ ReplayedState replay_to(const std::string& dir_path, long step, int threads, boo
                      std::to_string(step) + " in " + dir.checkpoints().string() +
                      (stepped ? " (forces need at least one replayed step)" : ""));
   Checkpoint ckpt = read_checkpoint_or_input_error(chosen.string());
-  if (ckpt.meta.fingerprint != build_fingerprint())
-    std::fprintf(stderr, "warning: %s was written by another build (%s); this build (%s) may not replay it bitwise\n",
+  if (arithmetic_contract(ckpt.meta.fingerprint) != arithmetic_contract(build_fingerprint()))
+    std::fprintf(stderr,
+                 "warning: %s was written under another arithmetic contract (%s); this build (%s) may not replay "
+                 "it bitwise\n",
                  chosen.c_str(), ckpt.meta.fingerprint.c_str(), build_fingerprint().c_str());
   CheckpointMeta meta = ckpt.meta;
   ReplayedState r{restore_simulation(std::move(ckpt), threads, chosen.string()), std::move(meta), chosen.string()};

@@ -684,3 +684,27 @@ TEST(CheckpointFuzzRegressions, ChunksNotStoredAsWrittenAreRefusedBeforeDecoding
     }
   }
 }
+
+// The arithmetic contract leaves out what does not fix the bits (the compiler and its
+// version, the optimisation level) and keeps what does (format, byte order, type sizes,
+// contraction and fast-math flags, the FPU mode).
+TEST(CheckpointFingerprint, ArithmeticContractIgnoresTheCompilerOnly) {
+  const std::string gcc = "dragsim-ckpt v1; little-endian; double 8; long 8; gcc 12.2.0; flags -O2 -ffp-contract=off "
+                          "-fno-fast-math -msse2 -mfpmath=sse; flt-eval 0; sse2";
+  auto with = [&](const std::string& from, const std::string& to) {
+    std::string f = gcc;
+    f.replace(f.find(from), from.size(), to);
+    return f;
+  };
+  EXPECT_EQ(arithmetic_contract(gcc), "dragsim-ckpt v1; little-endian; double 8; long 8; flags -ffp-contract=off "
+                                      "-fno-fast-math -msse2 -mfpmath=sse; flt-eval 0; sse2");
+  EXPECT_EQ(arithmetic_contract(with("gcc 12.2.0", "clang 14.0.6 ")), arithmetic_contract(gcc));
+  EXPECT_EQ(arithmetic_contract(with("-O2", "-O3")), arithmetic_contract(gcc));
+  for (const auto& [from, to] : {std::pair<std::string, std::string>{"little-endian", "big-endian"},
+                                 {"v1;", "v2;"},
+                                 {"-ffp-contract=off ", ""},
+                                 {"flt-eval 0", "flt-eval 2"},
+                                 {"; sse2", "; sse2; fast-math"}})
+    EXPECT_NE(arithmetic_contract(with(from, to)), arithmetic_contract(gcc)) << from << " -> " << to;
+  EXPECT_EQ(arithmetic_contract(build_fingerprint()).find("gcc "), std::string::npos);
+}

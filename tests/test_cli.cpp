@@ -15,6 +15,9 @@
 #include <string>
 #include <vector>
 
+#include "checkpoint/checkpoint.hpp"
+#include "checkpoint/digest_text.hpp"
+#include "replay/event_stream.hpp"
 #include "tests/test_util.hpp"
 
 using dragsim_test::kDemo;
@@ -200,6 +203,30 @@ TEST_F(CliRun, FlushToZeroSetBeforeMainIsClearedWithAWarning) {
   EXPECT_EQ(digest_of(dir), digest_of(*reference_));
 }
 #endif
+
+// Provenance a reader can follow: summary.json, every checkpoint and the event stream's
+// header name the source version (git commit, or a hash of the sources), the build, the
+// resolved scenario's XXH64 (recomputable from scenario.toml) and the branch parent; run.json
+// keeps the source version of the build that made the run.
+TEST_F(CliRun, ProvenanceNamesTheSourcesTheScenarioAndTheBuild) {
+  const Json p = summary_of(*reference_).at("provenance");
+  const std::string source = p.at("source_version").get<std::string>();
+  EXPECT_TRUE(source.rfind("git ", 0) == 0 || source.rfind("sha256 ", 0) == 0) << source;
+  EXPECT_EQ(p.at("run_source_version").get<std::string>(), source);
+  EXPECT_EQ(p.at("scenario_xxh64").get<std::string>(), dragsim::text_digest(slurp(*reference_ / "scenario.toml")));
+  EXPECT_EQ(p.at("build").get<std::string>(), dragsim::build_fingerprint());
+  EXPECT_EQ(p.at("branched_from").get<std::string>(), "");
+  std::ifstream record(*reference_ / "run.json");
+  EXPECT_EQ(Json::parse(record).at("source_version").get<std::string>(), source);
+  const auto c = dragsim::read_checkpoint((*reference_ / "checkpoints/step_000000000200.h5").string());
+  EXPECT_EQ(Json::parse(c.meta.provenance).at("scenario_xxh64"), p.at("scenario_xxh64"));
+  EXPECT_EQ(Json::parse(c.meta.provenance).at("source_version").get<std::string>(), source);
+  const auto stream = dragsim::read_event_stream((*reference_ / "events/events.dse").string());
+  EXPECT_EQ(Json::parse(stream.provenance).at("scenario_xxh64"), p.at("scenario_xxh64"));
+  const Result inspect = dragsim({"inspect", (*reference_ / "checkpoints/step_000000000200.h5").string()}, *scratch_);
+  EXPECT_CONTAINS(inspect.out, "  source:      " + source);
+  EXPECT_CONTAINS(inspect.out, "(same build: replays bitwise)");
+}
 
 // The written scenario.toml is complete: re-running it (no --set, no --steps) gives the same digest.
 TEST_F(CliRun, ResolvedScenarioRerunsToSameDigest) {

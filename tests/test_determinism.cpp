@@ -72,12 +72,16 @@ std::string hex(std::uint64_t v) {
 
 // Re-pinned on purpose: 2026-12-12, the periodic scene's grains got their ids in columns
 // (engine/packing.hpp memory_order): the same positions, other ids, so other sums.
+// Re-pinned on purpose: 2026-12-15, the digest became XXH64 (seed 0, libxxhash) over the byte
+// layout of README.md's "Checking a digest by hand", replacing the hand-made mixer; the
+// trajectories did not change (every checkpoint array is bitwise the same). Before:
+// 3784c2b2c1485954, a5fb45ce934e74df, 84a6f6448501c934, c3a9541788606e09.
 const std::vector<CiScene>& ci_scenes() {
   static const std::vector<CiScene> scenes = {
-      {"frictional walls", {}, 0x3784c2b2c1485954ULL},
-      {"frictionless walls", {"grains.mu_s=0"}, 0xa5fb45ce934e74dfULL},
-      {"plate friction 1e-3", {"grains.mu_s=0", "plate.mu=1e-3"}, 0x84a6f6448501c934ULL},
-      {"periodic y no rolling resistance", {"box.y_boundary=periodic", "contact.rolling_resistance=0"}, 0xc3a9541788606e09ULL},
+      {"frictional walls", {}, 0x85f1cbfeef3858caULL},
+      {"frictionless walls", {"grains.mu_s=0"}, 0x9017627c6299da79ULL},
+      {"plate friction 1e-3", {"grains.mu_s=0", "plate.mu=1e-3"}, 0xad9a9179f6ea207eULL},
+      {"periodic y no rolling resistance", {"box.y_boundary=periodic", "contact.rolling_resistance=0"}, 0xa1fec56c93ff2759ULL},
   };
   return scenes;
 }

@@ -1,5 +1,3 @@
-#include "checkpoint/errors.hpp"
-#include "checkpoint/atomic_file.hpp"
 #include "tools/src/drag_fit.hpp"
 
 #include <cmath>
@@ -13,10 +11,12 @@
 #include <unsupported/Eigen/NonLinearOptimization>
 #include <unsupported/Eigen/NumericalDiff>
 
-#include "engine/rng.hpp"
-#include "tools/src/initial_state.hpp"
+#include "checkpoint/atomic_file.hpp"
+#include "checkpoint/errors.hpp"
 #include "checkpoint/run_directory.hpp"
+#include "engine/rng.hpp"
 #include "replay/statistics.hpp"
+#include "tools/src/initial_state.hpp"
 
 namespace dragsim {
 namespace fs = std::filesystem;

@@ -1,5 +1,4 @@
 // Readers for --initial. Grain ids are assigned in file order; the engine re-sorts nothing.
-#include "checkpoint/errors.hpp"
 #include "tools/src/initial_state.hpp"
 
 #include <algorithm>
@@ -7,6 +6,7 @@
 #include <fstream>
 #include <sstream>
 
+#include "checkpoint/errors.hpp"
 #include "engine/contact_list.hpp"
 
 namespace dragsim {

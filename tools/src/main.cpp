@@ -11,6 +11,7 @@
 #include "checkpoint/checkpoint.hpp"
 #include "checkpoint/errors.hpp"
 #include "checkpoint/scenario.hpp"
+#include "checkpoint/source_version.hpp"
 #include "engine/packing.hpp"
 #include "replay/analyze.hpp"
 #include "replay/audit.hpp"
@@ -26,7 +27,6 @@
 #include "tools/src/export.hpp"
 #include "tools/src/run_command.hpp"
 #include "tools/src/sweep.hpp"
-#include "source_version.h"  // generated at every build (tools/source_version.cmake)
 
 namespace {
 
@@ -80,7 +80,7 @@ int main(int argc, char** argv) {
   app.require_subcommand(1);
   // Three lines: the release, the sources it was built from, the arithmetic it was built for.
   app.set_version_flag("--version", [] {
-    return std::string("dragsim ") + DRAGSIM_VERSION + "\nsource: " + DRAGSIM_SOURCE_VERSION +
+    return std::string("dragsim ") + DRAGSIM_VERSION + "\nsource: " + dragsim::source_version() +
            "\nbuild: " + dragsim::build_fingerprint();
   });
 

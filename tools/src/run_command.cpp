@@ -1,7 +1,5 @@
 // run, resume and branch: set a run directory up, build or restore the engine, and hand
 // it to drive_run.
-#include "checkpoint/errors.hpp"
-#include "checkpoint/atomic_file.hpp"
 #include "tools/src/run_command.hpp"
 
 #include <algorithm>
@@ -10,12 +8,15 @@
 #include <optional>
 #include <sstream>
 
+#include "checkpoint/atomic_file.hpp"
 #include "checkpoint/checkpoint.hpp"
 #include "checkpoint/digest_text.hpp"
+#include "checkpoint/errors.hpp"
 #include "checkpoint/restore.hpp"
+#include "checkpoint/source_version.hpp"
 #include "engine/simulation.hpp"
-#include "tools/src/initial_state.hpp"
 #include "replay/replay.hpp"
+#include "tools/src/initial_state.hpp"
 #include "tools/src/run_driver.hpp"
 #include "tools/src/scene_setup.hpp"
 #include "tools/src/summary.hpp"
@@ -118,6 +119,7 @@ int run_command(const RunOptions& options) {
   // The record comes first, so that a run stopped while packing is still a run directory
   // that `resume` restarts (from step 0) and `--force` may replace.
   RunRecord record;
+  record.source_version = source_version();
   record.target_step = scenario.integer("run.steps");
   record.initial_file = options.initial_file.empty() ? "" : fs::absolute(options.initial_file).string();
   dir.write_record(record);
@@ -174,8 +176,8 @@ int resume_command(const ResumeOptions& options) {
     Scenario scenario = resumed_scenario(ckpt, file_scenario, dir.scenario(), path);
     if (options.threads >= 1) scenario.set("run.threads", static_cast<std::int64_t>(options.threads));
     const int threads = static_cast<int>(scenario.integer("run.threads"));
-    if (ckpt.meta.fingerprint != build_fingerprint())
-      say("warning: " + path.string() + " was written by another build (" + ckpt.meta.fingerprint +
+    if (arithmetic_contract(ckpt.meta.fingerprint) != arithmetic_contract(build_fingerprint()))
+      say("warning: " + path.string() + " was written under another arithmetic contract (" + ckpt.meta.fingerprint +
           "); this build (" + build_fingerprint() + ") may not continue it bitwise");
     const long step = ckpt.meta.step;
     const std::uint64_t digest = ckpt.meta.state_digest, events_offset = ckpt.meta.events_offset;
@@ -249,6 +251,7 @@ int branch_command(const BranchOptions& options) {
   write_file_atomically(dir.scenario(), scenario.to_toml());
   Logger say(dir.log());
   RunRecord record;
+  record.source_version = source_version();
   record.target_step = ckpt.meta.step + steps;
   record.branched_from = fs::absolute(options.checkpoint).string();
   record.branched_at_step = ckpt.meta.step;

@@ -1,7 +1,5 @@
 // The stepping loop of run, resume and branch. Order inside a step never depends on what
 // is written: the engine steps, then observers read it.
-#include "checkpoint/errors.hpp"
-#include "checkpoint/digest_text.hpp"
 #include "tools/src/run_driver.hpp"
 
 #include <unistd.h>
@@ -17,6 +15,9 @@
 #include <sstream>
 
 #include "checkpoint/checkpoint.hpp"
+#include "checkpoint/digest_text.hpp"
+#include "checkpoint/errors.hpp"
+#include "checkpoint/source_version.hpp"
 #include "engine/restitution.hpp"
 #include "replay/event_stream.hpp"
 #include "tools/src/run_command.hpp"
@@ -142,7 +143,8 @@ class Outputs {
       fs::create_directories(dir.events().parent_path());
       try {
         events_ = std::make_unique<EventWriter>(dir.events().string(), fingerprint_,
-                                                options.fresh ? 0 : options.events_offset);
+                                                options.fresh ? 0 : options.events_offset,
+                                                run_provenance(record, scenario_text_).dump());
       } catch (const EventStreamError& e) {
         throw RunFailure(e.what());
       }
@@ -251,11 +253,9 @@ class Outputs {
     meta.has_tracer = sim_.has_tracer();
     meta.scenario_toml = scenario_text_;
     meta.fingerprint = fingerprint_;
-    nlohmann::ordered_json provenance;
+    nlohmann::ordered_json provenance = run_provenance(record_, scenario_text_);
     provenance["run_directory"] = fs::absolute(dir_.root()).string();
     provenance["target_step"] = record_.target_step;
-    provenance["branched_from"] = record_.branched_from;
-    provenance["branched_at_step"] = record_.branched_at_step;
     meta.provenance = provenance.dump();
     try {
       const std::uint64_t bytes = write_checkpoint(dir_.checkpoint(step).string(), state, meta);
@@ -296,6 +296,17 @@ class Outputs {
 };
 
 }  // namespace
+
+nlohmann::ordered_json run_provenance(const RunRecord& record, const std::string& scenario_toml) {
+  nlohmann::ordered_json p;
+  p["source_version"] = source_version();  // of the build writing the file
+  p["run_source_version"] = record.source_version;
+  p["scenario_xxh64"] = text_digest(scenario_toml);
+  p["branched_from"] = record.branched_from;
+  p["branched_at_step"] = record.branched_at_step;
+  p["branched_digest"] = record.branched_digest;
+  return p;
+}
 
 Logger::Logger(const fs::path& path) : path_(path) {}
 

@@ -4,6 +4,7 @@
 #pragma once
 #include <cstdint>
 #include <functional>
+#include <nlohmann/json.hpp>
 #include <string>
 
 #include "engine/simulation.hpp"
@@ -18,6 +19,11 @@ struct DriverOptions {
   std::uint64_t events_offset = 0;   // resume: cut the event stream back to this
   bool restored_start = false;       // a branch: the start state was restored, not stepped
 };
+
+// Where a run's files come from, for checkpoints, the event stream's header and the summary:
+// the source versions (of this build and of the run's maker), the resolved scenario's
+// XXH64 (text_digest) and the branch parent.
+nlohmann::ordered_json run_provenance(const RunRecord& record, const std::string& scenario_toml);
 
 // Messages go to log.txt and stderr (--quiet only silences the progress line).
 class Logger {

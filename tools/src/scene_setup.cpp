@@ -1,4 +1,3 @@
-#include "checkpoint/errors.hpp"
 #include "tools/src/scene_setup.hpp"
 
 #include <omp.h>
@@ -6,6 +5,7 @@
 #include <chrono>
 #include <cmath>
 
+#include "checkpoint/errors.hpp"
 #include "engine/packing.hpp"
 #include "tools/src/initial_state.hpp"
 

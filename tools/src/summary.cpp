@@ -1,5 +1,3 @@
-#include "checkpoint/atomic_file.hpp"
-#include "checkpoint/digest_text.hpp"
 #include "tools/src/summary.hpp"
 
 #include <malloc.h>
@@ -10,11 +8,15 @@
 #include <nlohmann/json.hpp>
 #include <sstream>
 
+#include "checkpoint/atomic_file.hpp"
+#include "checkpoint/checkpoint.hpp"
+#include "checkpoint/digest_text.hpp"
+#include "checkpoint/source_version.hpp"
 #include "engine/restitution.hpp"
+#include "replay/statistics.hpp"
 #include "tools/src/perfect_fluid.hpp"
 #include "tools/src/run_driver.hpp"
 #include "tools/src/scene_setup.hpp"
-#include "replay/statistics.hpp"
 #include "tools/src/tracer_log.hpp"
 
 namespace dragsim {
@@ -104,6 +106,9 @@ std::string write_summary(const Simulation& sim, const Scenario& scenario, const
   summary["phi_free_area"] = phi.free_area;
   summary["state_digest"] = hex_digest(sim.state_digest());
   summary["threads"] = sim.threads();
+  // Where the numbers come from: the code (the run's and this summary's builds) and the input.
+  summary["provenance"] = run_provenance(record, scenario.to_toml());
+  summary["provenance"]["build"] = build_fingerprint();
   summary["initial_state"] = record.initial_state;
   if (!record.branched_from.empty())
     summary["branched_from"] = {{"checkpoint", record.branched_from}, {"step", record.branched_at_step},

@@ -1,9 +1,6 @@
 // The sweep driver. Runs are separate `dragsim` processes (this binary), so a crash or a
 // refusal in one point never takes the others down, and the table is the same whatever
 // order the pool finishes in: it is built from the run directories, sorted by grid point.
-#include "checkpoint/errors.hpp"
-#include "checkpoint/atomic_file.hpp"
-#include "replay/subprocess.hpp"
 #include "tools/src/sweep.hpp"
 
 #include <fcntl.h>
@@ -23,10 +20,13 @@
 #include <toml++/toml.h>
 #include <vector>
 
-#include "tools/src/initial_state.hpp"
-#include "tools/src/run_command.hpp"
+#include "checkpoint/atomic_file.hpp"
+#include "checkpoint/errors.hpp"
 #include "checkpoint/run_directory.hpp"
 #include "checkpoint/scenario.hpp"
+#include "replay/subprocess.hpp"
+#include "tools/src/initial_state.hpp"
+#include "tools/src/run_command.hpp"
 
 namespace dragsim {
 namespace fs = std::filesystem;

@@ -1,5 +1,3 @@
-#include "checkpoint/errors.hpp"
-#include "checkpoint/atomic_file.hpp"
 #include "tools/src/tracer_log.hpp"
 
 #include <unistd.h>
@@ -10,8 +8,10 @@
 #include <fstream>
 #include <sstream>
 
-#include "tools/src/run_command.hpp"
+#include "checkpoint/atomic_file.hpp"
+#include "checkpoint/errors.hpp"
 #include "checkpoint/run_directory.hpp"
+#include "tools/src/run_command.hpp"
 
 namespace dragsim {
 
