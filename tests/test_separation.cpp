@@ -14,6 +14,7 @@
 
 #include "checkpoint/errors.hpp"
 #include "engine/rng.hpp"
+#include "engine/restitution.hpp"
 #include "replay/separation.hpp"
 #include "replay/surface_profile.hpp"
 
@@ -361,27 +362,52 @@ TEST(Separation, SurfaceCommandWritesProfilesAndAFit) {
   ASSERT_EQ(std::system(cmd.c_str()), 0);
   std::ifstream js(root / "surf.json");
   const auto j = nlohmann::json::parse(js);
-  EXPECT_GE(j.at("theta0_deg").get<double>(), 0.0);
-  EXPECT_LT(j.at("theta0_deg").get<double>(), 180.0);
   EXPECT_TRUE(j.at("theta0_stderr_deg").is_number());
+  // The perfect fluid has no free parameter: p_inf = (1 + e) rho V^2 with rho = 4 phi / pi, V
+  // the mean tracer speed and e the number-weighted grain-tracer restitution, here the mean of
+  // small-tracer and large-tracer (half the grains each) at k_n = 1, eta_n = 0.75, masses d^2.
+  const auto& pf = j.at("perfect_fluid_pressure");
+  const double m_t = 36.0, e = 0.5 * (dragsim::restitution_coefficient(1.0, 0.75, dragsim::reduced_mass(1.0, m_t)) +
+                                      dragsim::restitution_coefficient(1.0, 0.75, dragsim::reduced_mass(1.96, m_t)));
+  EXPECT_NEAR(pf.at("e").get<double>(), e, 1e-12);  // the same closed form, summed over grains
+  const double V = j.at("tracer_speed_mean").get<double>(), rho = pf.at("rho").get<double>();
+  EXPECT_NEAR(rho, 4.0 * pf.at("phi").get<double>() / M_PI, 1e-15);
+  EXPECT_NEAR(pf.at("p_inf").get<double>(), (1.0 + e) * rho * V * V, 1e-12 * rho * V * V);
+  EXPECT_NEAR(pf.at("p_inf_paper_e").get<double>(), 1.92 * rho * V * V, 1e-12 * rho * V * V);
   std::ifstream csv(root / "surf.csv");
   std::string line;
-  int rows = -1;
+  std::getline(csv, line);
+  EXPECT_EQ(line, "theta_deg,count,u_r,u_theta,pressure,potential_u_theta,potential_dp,potential_p,potential_p_paper_e");
+  int rows = 0;
+  double drag = 0.0;
+  std::vector<double> theta, count, ut;
   while (std::getline(csv, line)) {
     ++rows;
-    if (rows == 0) continue;
+    std::vector<std::string> cell;
     std::stringstream cells(line);
-    std::string theta, count, ur, ut;
-    std::getline(cells, theta, ',');
-    std::getline(cells, count, ',');
-    std::getline(cells, ur, ',');
-    std::getline(cells, ut, ',');
-    if (std::stod(count) == 0.0) {
-      EXPECT_EQ(ur, "nan") << "an empty bin has no velocity: " << line;
-      EXPECT_EQ(ut, "nan") << line;
+    for (std::string c; std::getline(cells, c, ',');) cell.push_back(c);
+    ASSERT_EQ(cell.size(), 9u) << line;
+    if (std::stod(cell[1]) == 0.0) {
+      EXPECT_EQ(cell[2], "nan") << "an empty bin has no velocity: " << line;
+      EXPECT_EQ(cell[3], "nan") << line;
     }
+    const double th = std::stod(cell[0]) * M_PI / 180.0, s = std::sin(th);
+    // The curves: dp = (rho/2) V^2 (1 - 4 sin^2), p = p_inf + dp (10 significant digits).
+    EXPECT_NEAR(std::stod(cell[6]), 0.5 * rho * V * V * (1.0 - 4.0 * s * s), 1e-9 * rho * V * V) << line;
+    EXPECT_NEAR(std::stod(cell[7]), pf.at("p_inf").get<double>() + std::stod(cell[6]), 1e-9 * rho * V * V) << line;
+    drag -= 2.0 * 3.0 * (M_PI / 18.0) * std::stod(cell[4]) * std::cos(th);  // -a \oint p cos, a = 3
+    theta.push_back(th);
+    count.push_back(std::stod(cell[1]));
+    ut.push_back(cell[3] == "nan" ? NAN : std::stod(cell[3]));
   }
   EXPECT_EQ(rows, 18);
+  // The drag integrated from p(theta), recomputed from the CSV (10 digits), and the measured
+  // contact force on the tracer: along +x, against the pull.
+  EXPECT_NEAR(j.at("drag").at("from_normal_pressure").get<double>(), drag, 1e-8 * std::fabs(drag) + 1e-12);
+  EXPECT_GT(j.at("drag").at("measured_contact_force").get<double>(), 0.0);
+  // theta0 is the estimator's on the command's own profile (CSV: 10 digits, so 1e-6 rad).
+  EXPECT_NEAR(j.at("theta0_deg").get<double>() * M_PI / 180.0, dragsim::fit_separation_angle(theta, ut, count).theta0,
+              1e-6);
   // The command's CSV is what surface_profile_command reads.
   ASSERT_EQ(dragsim::surface_profile_command((root / "surf.csv").string(), (root / "again").string()), 0);
   fs::remove_all(root);
