@@ -389,4 +389,37 @@ TEST_F(CliErrors, ResolvePrintsOverrides) {
   EXPECT_EQ(dragsim({"resolve", kDemo, "--set", "box.nope=1"}, scratch).code, 2);
 }
 
+using CliVelocityDrive = CliErrors;
+
+// Under a velocity drive the speed is prescribed: the steady window is cut on the drag
+// series (its start-up transient is real), the summary says so, V_mean is V exactly, and
+// the momentum balance counts the drive's force as the external one. With frictionless
+// grains and walls and no plate nothing takes x-momentum out of the bed, so the balance
+// must say there is no steady state (it said "ok" with every force 0 before).
+TEST_F(CliVelocityDrive, WindowFromTheDragAndTheDriveInTheMomentumBalance) {
+  const fs::path dir = scratch / "v";
+  const Result r = dragsim({"run", kDemo, "--out", dir.string(), "--quiet", "--steps", "3000", "--set", "box.lx=40",
+                            "--set", "box.ly=30", "--set", "tracer.diameter=6", "--set", "tracer.drive=velocity",
+                            "--set", "tracer.velocity=0.15", "--set", "tracer.rotation=fixed", "--set",
+                            "grains.mu_s=0", "--set", "walls.mu_s=0"},
+                           scratch);
+  ASSERT_EQ(r.code, 0) << r.err;
+  const Json s = summary_of(dir);
+  const Json& t = s.at("tracer");
+  EXPECT_EQ(t.at("drive").get<std::string>(), "velocity");
+  EXPECT_NEAR(t.at("V_mean").get<double>(), 0.15, 1e-13);  // every sample is V; only the sum rounds
+  EXPECT_EQ(t.at("steady_window").at("series").get<std::string>(), "drag force (fx_contact)");
+  EXPECT_GT(t.at("steady_window").at("first_step").get<long>(), 0) << "the drag's start-up transient is cut";
+  const double drag = t.at("F_drag_mean").get<double>();
+  EXPECT_GT(drag, 0.0);
+  const Json& mb = s.at("momentum_balance");
+  EXPECT_DOUBLE_EQ(mb.at("F_ex").get<double>(), -drag);  // the drive's mean force, along -x
+  EXPECT_EQ(mb.at("flag").get<std::string>().rfind("F_ex exceeds", 0), 0u) << mb.at("flag");
+  // The same run driven by force keeps its window on the speed.
+  const fs::path f = scratch / "f";
+  ASSERT_EQ(dragsim(tiny_run(f), scratch).code, 0);
+  EXPECT_EQ(summary_of(f).at("tracer").at("steady_window").at("series").get<std::string>(), "tracer speed (-vx)");
+  EXPECT_EQ(summary_of(f).at("tracer").at("drive").get<std::string>(), "force");
+}
+
 }  // namespace

@@ -67,7 +67,8 @@ std::string write_summary(const Simulation& sim, const Scenario& scenario, const
   const std::vector<TracerRow> rows = read_tracer_log(dir.tracer_csv());
   const AreaFraction phi = area_fraction(sim.bodies(), has_tracer, model.box_x, model.box_y);
 
-  // Steady window: MSER-5 on the tracer speed; means and block errors over it.
+  // Steady window: MSER-5 on the series that settles (the tracer speed under a force drive,
+  // the drag under a velocity drive, whose speed is constant); means and block errors over it.
   std::vector<double> v_lab, v_rel, drag, wall, plate, speed;
   for (const TracerRow& s : rows) {
     v_lab.push_back(-s.vx);
@@ -77,7 +78,8 @@ std::string write_summary(const Simulation& sim, const Scenario& scenario, const
     wall.push_back(s.wall_fx);
     plate.push_back(s.plate_fx);
   }
-  const std::size_t begin = mser5_truncation(v_lab), end = rows.size();
+  const bool velocity_drive = has_tracer && model.tracer_drive == TracerDrive::velocity;
+  const std::size_t begin = mser5_truncation(velocity_drive ? drag : v_lab), end = rows.size();
   const BlockMean V = block_average(v_lab, begin, end), Vr = block_average(v_rel, begin, end);
   const BlockMean F = block_average(drag, begin, end);
 
@@ -114,6 +116,10 @@ std::string write_summary(const Simulation& sim, const Scenario& scenario, const
     summary["branched_from"] = {{"checkpoint", record.branched_from}, {"step", record.branched_at_step},
                                 {"state_digest", record.branched_digest}};
   const double fex = model.tracer_drive == TracerDrive::force && has_tracer ? model.tracer_force : 0.0;
+  // The external force on the whole system along -x: F_ex, or under a velocity drive the
+  // drive's force that holds the tracer at V, minus its contact force (the plate never acts
+  // on a prescribed tracer), so its time mean over the window is the mean drag.
+  const double external = velocity_drive ? F.mean : fex;
   std::ostringstream report;
   if (has_tracer) {
     Json tracer;
@@ -124,13 +130,18 @@ std::string write_summary(const Simulation& sim, const Scenario& scenario, const
     tracer["F_drag_mean"] = number_or_null(F.mean);
     tracer["F_drag_stderr"] = number_or_null(F.stderr_);
     tracer["F_ex"] = fex;
+    tracer["drive"] = velocity_drive ? "velocity" : "force";
+    if (velocity_drive) tracer["V_drive"] = model.tracer_velocity;
     tracer["steady_window"] = {
         {"first_step", begin < end ? rows[begin].step : 0},
         {"last_step", end ? rows[end - 1].step : 0},
         {"samples", end - begin},
-        {"blocks", V.blocks},
-        {"method", "MSER-5 truncation of the tracer speed series (White 1997), then the mean and the standard "
-                   "error from 16 equal blocks of the remaining samples"}};
+        {"blocks", (velocity_drive ? F : V).blocks},
+        {"series", velocity_drive ? "drag force (fx_contact)" : "tracer speed (-vx)"},
+        {"method", std::string("MSER-5 truncation of the ") +
+                       (velocity_drive ? "drag-force series (the speed is prescribed)" : "tracer speed series") +
+                       " (White 1997), then the mean and the standard error from 16 equal blocks of the remaining "
+                       "samples"}};
     // Motion near the yield force, at rest meaning below 1e-4 d/tau. Only flowing runs give a
     // steady mean for the drag law.
     const Motion motion = classify_motion(speed, begin, 1e-4);
@@ -164,9 +175,12 @@ std::string write_summary(const Simulation& sim, const Scenario& scenario, const
     for (double m : sim.bodies().mass) total_mass += m;
     const double plate_capacity = model.plate_friction * model.gravity * total_mass;
     const MomentumBalance mb =
-        momentum_balance(wall, plate, begin, fex, plate_capacity, model.has_walls(), model.wall_friction);
+        momentum_balance(wall, plate, begin, external, plate_capacity, model.has_walls(), model.wall_friction);
     Json balance;
     balance["F_ex"] = mb.f_ex;
+    balance["external_force"] = velocity_drive ? "the velocity drive's force on the tracer (minus its contact force), "
+                                                 "time mean over the window"
+                                               : "F_ex on the tracer";
     balance["wall_tangential_x"] = number_or_null(mb.wall_x);
     balance["plate_friction_x"] = number_or_null(mb.plate_x);
     balance["residual_x"] = number_or_null(mb.residual_x);
