@@ -192,3 +192,18 @@ TEST(DragFit, StuckRunsAreClassifiedAndKeptOutOfTheFits) {
   EXPECT_NE(text.find("is stuck, left out"), std::string::npos) << text;
   fs::remove_all(root);
 }
+
+// Velocity-driven points lie exactly on F = F0 + alpha V^2 (V exact, F with its error): the
+// weighted linear fit returns F0 and alpha to round-off; fewer than three points, or points
+// at one speed only, give no fit; points outside the window are left out.
+TEST(DragFit, VelocityDrivenPointsFitFDirectly) {
+  std::vector<DragPoint> p;
+  for (double v : {0.1, 0.15, 0.2, 0.25, 0.3, 0.5}) p.push_back({0.8, 0.02 + 3.0 * v * v, v, 0.0, 0.001 + v * 0.01});
+  const DensityFit f = fit_density_velocity(p, 0.1, 0.3);
+  EXPECT_TRUE(f.ok);
+  EXPECT_EQ(f.points, 5);  // 0.5 is outside the window
+  EXPECT_NEAR(f.yield_force, 0.02, 1e-13);
+  EXPECT_NEAR(f.alpha, 3.0, 1e-12);
+  EXPECT_FALSE(fit_density_velocity({p[0], p[1]}, 0.1, 0.3).ok);
+  EXPECT_FALSE(fit_density_velocity({p[0], p[0], p[0]}, 0.1, 0.3).ok);
+}

@@ -6,6 +6,7 @@
 
 #include <filesystem>
 #include <fstream>
+#include <nlohmann/json.hpp>
 #include <sstream>
 
 #include "tests/test_util.hpp"
@@ -134,5 +135,57 @@ TEST(Sweep, ArrayTasksExtendAndResumeLikeTheLocalSweep) {
   ASSERT_EQ(sh(bin + " collect " + long_manifest), 0);
   EXPECT_EQ(slurp(root / "tasks/results.csv"), local_table) << "a resumed task must equal the unbroken run";
   EXPECT_EQ(slurp(point / "tracer.csv"), slurp(root / "local/phi0.76_F0.5_seed1/tracer.csv"));
+  fs::remove_all(root);
+}
+
+// A velocity sweep: the manifest varies tracer.velocity instead of tracer.force; three points
+// run through sweep, collect (the same table) and fit, which fits F(V) directly (F the noisy
+// variable): three speeds in the default window give alpha > 0 and a finite F0. A manifest
+// with both axes is refused, and so is a fit that mixes the drives.
+TEST(Sweep, VelocitySweepRunsCollectsAndFits) {
+  const fs::path root = fresh_root("velocity_");
+  const std::string path =
+      write_manifest(root, "v.toml", "v_out", "phi = [0.76]\nvelocity = [0.1, 0.2, 0.3]\nseed = [1]\n", 2000);
+  int code = 0;
+  std::string out = output_of(kBinary + " sweep " + path + " --workers 2", &code);
+  ASSERT_EQ(code, 0) << out;
+  const std::string table = slurp(root / "v_out/results.csv");
+  EXPECT_EQ(table.substr(0, table.find('\n')),
+            "phi,velocity,friction,seed,V_mean,V_stderr,V_rel_mean,F_drag_mean,F_drag_stderr,steps,state_digest,dir");
+  EXPECT_EQ(std::count(table.begin(), table.end(), '\n'), 4);  // header + 3 points
+  for (const char* v : {"0.1", "0.2", "0.3"}) {
+    const fs::path dir = root / ("v_out/phi0.76_V" + std::string(v) + "_seed1");
+    ASSERT_TRUE(fs::exists(dir / "summary.json")) << dir;
+    const auto t = nlohmann::json::parse(slurp(dir / "summary.json")).at("tracer");
+    EXPECT_EQ(t.at("drive").get<std::string>(), "velocity");
+    EXPECT_EQ(t.at("V_drive").get<double>(), std::stod(v));
+  }
+  fs::remove(root / "v_out/results.csv");
+  ASSERT_EQ(sh(kBinary + " collect " + path), 0);
+  EXPECT_EQ(slurp(root / "v_out/results.csv"), table);
+  std::vector<std::string> dirs;
+  for (const char* v : {"0.1", "0.2", "0.3"}) dirs.push_back((root / ("v_out/phi0.76_V" + std::string(v) + "_seed1")).string());
+  out = output_of(kBinary + " fit " + dirs[0] + " " + dirs[1] + " " + dirs[2] + " --out " + (root / "fit").string(), &code);
+  ASSERT_EQ(code, 0) << out;
+  const auto fit = nlohmann::json::parse(slurp(root / "fit.json"));
+  EXPECT_EQ(fit.at("drive").get<std::string>(), "velocity");
+  const auto& d = fit.at("densities").at(0);
+  EXPECT_EQ(d.at("points").get<int>(), 3);
+  EXPECT_TRUE(d.at("ok").get<bool>());
+  EXPECT_GT(d.at("alpha").get<double>(), 0.0);
+  EXPECT_TRUE(d.at("F0").is_number());
+
+  const std::string both =
+      write_manifest(root, "both.toml", "x", "phi = [0.76]\nforce = [0.5]\nvelocity = [0.1]\nseed = [1]\n", 10);
+  out = output_of(kBinary + " sweep " + both, &code);
+  EXPECT_EQ(code, 2) << out;
+  EXPECT_NE(out.find("varies force or velocity, not both"), std::string::npos) << out;
+  ASSERT_EQ(sh(kBinary + " run " + kDemo + " --out " + (root / "forced").string() +
+               " --quiet --steps 300 --set box.lx=40 --set box.ly=30 --set tracer.diameter=6"),
+            0);
+  out = output_of(kBinary + " fit " + dirs[0] + " " + (root / "forced").string() + " --out " + (root / "mixed").string(),
+                  &code);
+  EXPECT_EQ(code, 2) << out;
+  EXPECT_NE(out.find("fit them apart"), std::string::npos) << out;
   fs::remove_all(root);
 }

@@ -86,6 +86,33 @@ DensityFit fit_density(const std::vector<DragPoint>& all, double v_low, double v
   return fit;
 }
 
+DensityFit fit_density_velocity(const std::vector<DragPoint>& all, double v_low, double v_high) {
+  DensityFit fit;
+  std::vector<DragPoint> p;
+  for (const DragPoint& d : all)
+    if (d.speed >= v_low && d.speed <= v_high && d.force_error > 0.0) p.push_back(d);
+  fit.points = static_cast<int>(p.size());
+  if (p.empty()) return fit;
+  fit.phi = p[0].phi;
+  if (p.size() < 3) return fit;
+  // Minimise sum w (F - F0 - alpha V^2)^2, w = 1/err^2: the normal equations of a line in V^2.
+  double sw = 0, sx = 0, sy = 0, sxx = 0, sxy = 0;
+  for (const DragPoint& d : p) {
+    const double w = 1.0 / (d.force_error * d.force_error), x = d.speed * d.speed;
+    sw += w;
+    sx += w * x;
+    sy += w * d.force;
+    sxx += w * x * x;
+    sxy += w * x * d.force;
+  }
+  const double det = sw * sxx - sx * sx;
+  if (!(det > 0.0)) return fit;  // one speed only: no slope
+  fit.alpha = (sw * sxy - sx * sy) / det;
+  fit.yield_force = (sy - fit.alpha * sx) / sw;
+  fit.ok = std::isfinite(fit.alpha) && fit.alpha > 0.0;
+  return fit;
+}
+
 CriticalFit fit_critical(const std::vector<DensityFit>& fits) {
   CriticalFit c;
   std::vector<DensityFit> f;
@@ -116,12 +143,23 @@ CriticalFit fit_critical(const std::vector<DensityFit>& fits) {
 
 int fit_command(const std::vector<std::string>& dirs, const std::string& out, double v_low, double v_high) {
   std::map<long, std::vector<DragPoint>> by_phi;  // phi in 1e-4 steps
+  int by_force = 0, by_velocity = 0;
   for (const std::string& dir : dirs) {
     std::ifstream in(fs::path(dir) / "summary.json");
     if (!in) throw InputError(dir + " has no summary.json");
     try {
       const nlohmann::json s = nlohmann::json::parse(in);
       const auto& t = s.at("tracer");
+      if (t.value("drive", std::string("force")) == "velocity") {
+        ++by_velocity;
+        // V is the prescribed one; the drag is measured, with its block error.
+        if (!t.at("F_drag_mean").is_number() || !t.at("F_drag_stderr").is_number()) continue;
+        by_phi[std::lround(s.at("phi").get<double>() * 1e4)].push_back(
+            {s.at("phi").get<double>(), t.at("F_drag_mean").get<double>(), t.at("V_drive").get<double>(), 0.0,
+             t.at("F_drag_stderr").get<double>()});
+        continue;
+      }
+      ++by_force;
       if (!t.at("V_mean").is_number() || !t.at("V_stderr").is_number()) continue;
       // Stuck and stick-slip runs have no steady speed: they stay out of the fits.
       if (t.contains("motion") && t.at("motion") != "flowing") {
@@ -135,9 +173,16 @@ int fit_command(const std::vector<std::string>& dirs, const std::string& out, do
       throw InputError(dir + "/summary.json: " + e.what());
     }
   }
+  if (by_force > 0 && by_velocity > 0)
+    throw InputError("fit: " + std::to_string(by_force) + " force-driven and " + std::to_string(by_velocity) +
+                     " velocity-driven runs given: their noisy variables differ, so fit them apart");
+  const bool velocity = by_velocity > 0;
+  const auto fit_one = [&](const std::vector<DragPoint>& points) {
+    return velocity ? fit_density_velocity(points, v_low, v_high) : fit_density(points, v_low, v_high);
+  };
   // Bootstrap: resample the runs of each density with replacement, refit everything.
   std::vector<DensityFit> fits;
-  for (auto& [key, points] : by_phi) fits.push_back(fit_density(points, v_low, v_high));
+  for (auto& [key, points] : by_phi) fits.push_back(fit_one(points));
   const CriticalFit critical = fit_critical(fits);
   Rng rng(20261212);
   std::vector<std::vector<double>> boot_f0(fits.size()), boot_alpha(fits.size());
@@ -148,7 +193,7 @@ int fit_command(const std::vector<std::string>& dirs, const std::string& out, do
     for (auto& [key, points] : by_phi) {
       std::vector<DragPoint> sample;
       for (std::size_t i = 0; i < points.size(); ++i) sample.push_back(points[rng.below(points.size())]);
-      bf.push_back(fit_density(sample, v_low, v_high));
+      bf.push_back(fit_one(sample));
       if (bf.back().ok) {
         boot_f0[k].push_back(bf.back().yield_force);
         boot_alpha[k].push_back(bf.back().alpha);
@@ -165,7 +210,10 @@ int fit_command(const std::vector<std::string>& dirs, const std::string& out, do
   auto num = [](double v) { return std::isfinite(v) ? nlohmann::ordered_json(v) : nlohmann::ordered_json(nullptr); };
   nlohmann::ordered_json j;
   j["window"] = {{"V_low", v_low}, {"V_high", v_high}};
-  j["model"] = "V(F) = sqrt((F - F0) / alpha) per density (V the noisy variable), Levenberg-Marquardt (Eigen)";
+  j["drive"] = velocity ? "velocity" : "force";
+  j["model"] = velocity ? "F = F0 + alpha V^2 per density from velocity-driven runs (F the noisy variable, V exact), "
+                          "weighted linear least squares"
+                        : "V(F) = sqrt((F - F0) / alpha) per density (V the noisy variable), Levenberg-Marquardt (Eigen)";
   std::ostringstream csv;
   csv << std::setprecision(10) << "phi,points,F0,F0_err,alpha,alpha_err,ok\n";
   for (std::size_t k = 0; k < fits.size(); ++k) {

@@ -35,7 +35,8 @@ namespace {
 
 struct Manifest {
   fs::path scenario, out;
-  std::vector<double> phi, force, friction;
+  std::vector<double> phi, force, velocity, friction;  // force or velocity: the drive's grid
+  bool by_velocity = false;  // tracer.drive = "velocity" at each tracer.velocity
   std::vector<std::int64_t> seed;
   std::int64_t steps = 0;
   std::vector<std::string> set;
@@ -76,7 +77,7 @@ Manifest read_manifest(const std::string& path) {
   if (!t) throw InputError(path + ": no [sweep] table");
   for (const auto& entry : *t) {
     const std::string key(entry.first.str());  // (clang 14 cannot capture structured bindings)
-    static const char* known[] = {"scenario", "out", "phi", "force", "seed", "friction", "steps", "set"};
+    static const char* known[] = {"scenario", "out", "phi", "force", "velocity", "seed", "friction", "steps", "set"};
     if (std::find_if(std::begin(known), std::end(known), [&](const char* k) { return key == k; }) == std::end(known))
       throw InputError(path + ": unknown key sweep." + key);
   }
@@ -90,7 +91,14 @@ Manifest read_manifest(const std::string& path) {
   m.out = base / *out;
   m.steps = *steps;
   m.phi = list_of<double>(*t, "phi", path, true);
-  m.force = list_of<double>(*t, "force", path, true);
+  // A drag law is swept in the force (V the noisy variable) or in the velocity (F the noisy one).
+  m.by_velocity = t->contains("velocity");
+  if (m.by_velocity && t->contains("force"))
+    throw InputError(path + ": [sweep] varies force or velocity, not both (a run has one drive)");
+  if (m.by_velocity)
+    m.velocity = list_of<double>(*t, "velocity", path, true);
+  else
+    m.force = list_of<double>(*t, "force", path, true);
   m.seed = list_of<std::int64_t>(*t, "seed", path, true);
   m.friction = list_of<double>(*t, "friction", path, false);
   m.set = list_of<std::string>(*t, "set", path, false);
@@ -146,7 +154,7 @@ class Pool {
 
 namespace {
 
-struct Point { double phi, force, friction; std::int64_t seed; fs::path dir; std::string name; };
+struct Point { double phi, drive, friction; std::int64_t seed; fs::path dir; std::string name; };  // drive: F_ex or V
 
 struct Plan {
   std::vector<std::vector<std::string>> packing_jobs, point_jobs;
@@ -201,17 +209,21 @@ Plan plan(const Manifest& m, const std::string& self, bool pending_only) {
     }
   // Every grid point branches from its packing; a stopped point is resumed.
   for (double phi : m.phi)
-    for (double force : m.force)
+    for (double drive : m.by_velocity ? m.velocity : m.force)
       for (double mu : frictions)
         for (std::int64_t seed : m.seed) {
-          const std::string name = "phi" + tag(phi) + "_F" + tag(force) + (std::isnan(mu) ? "" : "_mu" + tag(mu)) +
-                                   "_seed" + std::to_string(seed);
+          const std::string name = "phi" + tag(phi) + (m.by_velocity ? "_V" : "_F") + tag(drive) +
+                                   (std::isnan(mu) ? "" : "_mu" + tag(mu)) + "_seed" + std::to_string(seed);
           const fs::path dir = m.out / name;
-          p.points.push_back({phi, force, mu, seed, dir, name});
+          p.points.push_back({phi, drive, mu, seed, dir, name});
           std::vector<std::string> job = {self, "branch",
                                           (packing_dir(phi, seed) / "checkpoints/step_000000000000.h5").string(),
                                           "--out", dir.string(), "--force", "--quiet", "--steps",
-                                          std::to_string(m.steps), "--set", "tracer.force=" + tag(force)};
+                                          std::to_string(m.steps)};
+          if (m.by_velocity)
+            job.insert(job.end(), {"--set", "tracer.drive=velocity", "--set", "tracer.velocity=" + tag(drive)});
+          else
+            job.insert(job.end(), {"--set", "tracer.force=" + tag(drive)});
           if (!std::isnan(mu)) job.insert(job.end(), {"--set", "grains.mu_s=" + tag(mu)});
           if (pending_only) {
             job = point_job_now(m, self, dir, std::move(job));
@@ -227,7 +239,11 @@ Plan plan(const Manifest& m, const std::string& self, bool pending_only) {
 int write_table(const Manifest& m, const std::vector<Point>& points, std::size_t failed) {
   nlohmann::ordered_json rows = nlohmann::ordered_json::array();
   std::ostringstream csv;
-  csv << std::setprecision(17) << "phi,force,friction,seed,V_mean,V_stderr,V_rel_mean,F_drag_mean,steps,state_digest,dir\n";
+  // A velocity sweep's table names its drive column "velocity" and adds the drag's error (F
+  // is its noisy variable); a force sweep's is as it always was.
+  const char* drive = m.by_velocity ? "velocity" : "force";
+  csv << std::setprecision(17) << "phi," << drive << ",friction,seed,V_mean,V_stderr,V_rel_mean,F_drag_mean,"
+      << (m.by_velocity ? "F_drag_stderr," : "") << "steps,state_digest,dir\n";
   long missing = 0;
   for (const Point& p : points) {
     std::ifstream in(p.dir / "summary.json");
@@ -238,15 +254,19 @@ int write_table(const Manifest& m, const std::vector<Point>& points, std::size_t
     const nlohmann::json s = nlohmann::json::parse(in);
     const auto& t = s.at("tracer");
     auto num = [](const nlohmann::json& v) { return v.is_number() ? v.get<double>() : NAN; };
-    csv << p.phi << "," << p.force << "," << (std::isnan(p.friction) ? std::string("") : tag(p.friction)) << ","
+    csv << p.phi << "," << p.drive << "," << (std::isnan(p.friction) ? std::string("") : tag(p.friction)) << ","
         << p.seed << "," << num(t.at("V_mean")) << "," << num(t.at("V_stderr")) << "," << num(t.at("V_rel_mean"))
-        << "," << num(t.at("F_drag_mean")) << "," << s.at("steps").get<long>() << ","
+        << "," << num(t.at("F_drag_mean")) << ",";
+    if (m.by_velocity) csv << num(t.at("F_drag_stderr")) << ",";
+    csv << s.at("steps").get<long>() << ","
         << s.at("state_digest").get<std::string>() << "," << p.name << "\n";
-    rows.push_back({{"phi", p.phi}, {"force", p.force},
+    nlohmann::ordered_json row = {{"phi", p.phi}, {drive, p.drive},
                     {"friction", std::isnan(p.friction) ? nlohmann::ordered_json(nullptr) : nlohmann::ordered_json(p.friction)},
                     {"seed", p.seed}, {"V_mean", t.at("V_mean")}, {"V_stderr", t.at("V_stderr")},
                     {"V_rel_mean", t.at("V_rel_mean")}, {"F_drag_mean", t.at("F_drag_mean")},
-                    {"steps", s.at("steps")}, {"state_digest", s.at("state_digest")}, {"dir", p.name}});
+                    {"steps", s.at("steps")}, {"state_digest", s.at("state_digest")}, {"dir", p.name}};
+    if (m.by_velocity) row["F_drag_stderr"] = t.at("F_drag_stderr");
+    rows.push_back(row);
   }
   write_file_atomically(m.out / "results.csv", csv.str());
   write_file_atomically(m.out / "results.json", rows.dump(2) + "\n");

@@ -1,4 +1,4 @@
-// Drag-law sweeps: phi x F_ex x seed (x grain friction) from one manifest, run by a local
+// Drag-law sweeps: phi x F_ex (or x V) x seed (x grain friction) from one manifest, run by a local
 // pool of worker processes or as Slurm job arrays, resumable, into one results table that
 // `collect` rebuilds the same from the run directories, whoever ran them. Each (phi, seed) packing is
 // made once (a --steps 0 run) and every grid point branches from it.
@@ -12,7 +12,8 @@ namespace dragsim {
 //   scenario = "base.toml"      # relative to the manifest
 //   out = "sweep"               # output folder, relative to the manifest
 //   phi = [0.76, 0.80]
-//   force = [0.2, 0.5]
+//   force = [0.2, 0.5]         # F_ex values; or, instead, velocity = [0.1, 0.2]: velocity-driven
+//                              # runs (tracer.drive = "velocity"), named _V<v> instead of _F<f>
 //   seed = [1, 2]
 //   friction = [0.0, 0.2]       # grains.mu_s values; optional (default: the scenario's)
 //   steps = 100000
