@@ -221,3 +221,26 @@ TEST(TimeSeries, MomentumBalanceFlagsEachProblem) {
   EXPECT_EQ(none.flag.rfind("no samples", 0), 0u) << none.flag;
   EXPECT_TRUE(std::isnan(none.wall_x) && std::isnan(none.residual_x));
 }
+
+// The steady window follows the drive: under a force drive the speed's transient is cut and
+// the drag's ignored; under a velocity drive (constant speed) the drag's transient is cut.
+// Made-up series: 1000 samples, a decaying transient of 20 sigma over the first 100 in one
+// series, white noise in the other; the cut must pass the transient (>= 50: the bias is
+// still over 5 batch-sigmas there) and keep most of the series (<= 400).
+TEST(TimeSeries, SteadyWindowIsCutOnTheSeriesThatSettles) {
+  dragsim::Rng rng(7);
+  std::vector<double> settling, noise, constant(1000, 0.15);
+  for (int k = 0; k < 1000; ++k) {
+    settling.push_back(1.0 + 20.0 * std::exp(-k / 25.0) + (rng.uniform() - 0.5) * std::sqrt(12.0));
+    noise.push_back(1.0 + (rng.uniform() - 0.5) * std::sqrt(12.0));
+  }
+  const dragsim::SteadyWindow force = dragsim::steady_window(settling, noise, false);
+  EXPECT_STREQ(force.series, "tracer speed (-vx)");
+  EXPECT_GE(force.begin, 50u);
+  EXPECT_LE(force.begin, 400u);
+  const dragsim::SteadyWindow velocity = dragsim::steady_window(constant, settling, true);
+  EXPECT_STREQ(velocity.series, "drag force (fx_contact)");
+  EXPECT_EQ(velocity.begin, force.begin);  // the same series, the same cut
+  // Cut on the constant speed instead, the drag's transient would stay in.
+  EXPECT_EQ(dragsim::steady_window(constant, settling, false).begin, 0u);
+}

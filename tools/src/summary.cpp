@@ -38,6 +38,11 @@ Motion classify_motion(const std::vector<double>& speed, std::size_t begin, doub
   return {name, share};
 }
 
+SteadyWindow steady_window(const std::vector<double>& speed, const std::vector<double>& drag, bool velocity_drive) {
+  if (velocity_drive) return {mser5_truncation(drag), "drag force (fx_contact)"};
+  return {mser5_truncation(speed), "tracer speed (-vx)"};
+}
+
 MomentumBalance momentum_balance(const std::vector<double>& wall_fx, const std::vector<double>& plate_fx,
                                  std::size_t begin, double fex, double plate_capacity, bool has_walls,
                                  double wall_friction) {
@@ -79,7 +84,8 @@ std::string write_summary(const Simulation& sim, const Scenario& scenario, const
     plate.push_back(s.plate_fx);
   }
   const bool velocity_drive = has_tracer && model.tracer_drive == TracerDrive::velocity;
-  const std::size_t begin = mser5_truncation(velocity_drive ? drag : v_lab), end = rows.size();
+  const SteadyWindow window = steady_window(v_lab, drag, velocity_drive);
+  const std::size_t begin = window.begin, end = rows.size();
   const BlockMean V = block_average(v_lab, begin, end), Vr = block_average(v_rel, begin, end);
   const BlockMean F = block_average(drag, begin, end);
 
@@ -137,7 +143,7 @@ std::string write_summary(const Simulation& sim, const Scenario& scenario, const
         {"last_step", end ? rows[end - 1].step : 0},
         {"samples", end - begin},
         {"blocks", (velocity_drive ? F : V).blocks},
-        {"series", velocity_drive ? "drag force (fx_contact)" : "tracer speed (-vx)"},
+        {"series", window.series},
         {"method", std::string("MSER-5 truncation of the ") +
                        (velocity_drive ? "drag-force series (the speed is prescribed)" : "tracer speed series") +
                        " (White 1997), then the mean and the standard error from 16 equal blocks of the remaining "

@@ -26,6 +26,15 @@ struct Motion {
 };
 Motion classify_motion(const std::vector<double>& speed, std::size_t begin, double rest_threshold);
 
+// The steady window's first sample: MSER-5 on the series that settles, the tracer speed
+// (lab, -vx) under a force drive, the drag (fx_contact) under a velocity drive, whose
+// speed is prescribed and constant. `series` names the one used.
+struct SteadyWindow {
+  std::size_t begin = 0;
+  const char* series = "";
+};
+SteadyWindow steady_window(const std::vector<double>& speed, const std::vector<double>& drag, bool velocity_drive);
+
 // momentum_balance: time means from `begin` on of the x-forces on the whole bed (F_ex along -x,
 // the walls' tangential force, the plate's friction), which sum to zero in a steady state, and
 // a flag that is "ok" or names why the bed is not steady.
