@@ -69,23 +69,15 @@ add_dependencies(dragsim_checkpoint h5zstd_plugin)
 # -DDRAGSIM_FUZZ=ON under clang: libFuzzer harnesses for the checkpoint reader, e.g.
 # build-fuzz/checkpoint/fuzz_checkpoint -max_total_time=60 CORPUS_DIR (the envelope) and
 # build-fuzz/checkpoint/fuzz_checkpoint_body -max_total_time=60 CORPUS_DIR (re-sealed
-# inputs, so libhdf5 and the checks after it; needs xxhash.h and libxxhash, libxxhash-dev).
+# inputs, so libhdf5 and the checks after it).
 if(DRAGSIM_FUZZ)
   add_executable(fuzz_checkpoint ${CMAKE_SOURCE_DIR}/tests/fuzz/fuzz_checkpoint.cpp)
   target_compile_options(fuzz_checkpoint PRIVATE -g -fsanitize=fuzzer,address,undefined)
   target_link_options(fuzz_checkpoint PRIVATE -fsanitize=fuzzer,address,undefined)
   target_link_libraries(fuzz_checkpoint PRIVATE dragsim_checkpoint)
 
-  find_path(XXHASH_INCLUDE_DIR xxhash.h)
-  find_library(XXHASH_LIBRARY xxhash)
-  if(XXHASH_INCLUDE_DIR AND XXHASH_LIBRARY)
-    add_executable(fuzz_checkpoint_body ${CMAKE_SOURCE_DIR}/tests/fuzz/fuzz_checkpoint_body.cpp)
-    target_include_directories(fuzz_checkpoint_body SYSTEM PRIVATE ${XXHASH_INCLUDE_DIR})
-    target_compile_options(fuzz_checkpoint_body PRIVATE -g -fsanitize=fuzzer,address,undefined)
-    target_link_options(fuzz_checkpoint_body PRIVATE -fsanitize=fuzzer,address,undefined)
-    target_link_libraries(fuzz_checkpoint_body PRIVATE dragsim_checkpoint ${XXHASH_LIBRARY})
-  else()
-    message(WARNING "xxhash.h or libxxhash not found (apt-get install libxxhash-dev): "
-                    "fuzz_checkpoint_body is not built")
-  endif()
+  add_executable(fuzz_checkpoint_body ${CMAKE_SOURCE_DIR}/tests/fuzz/fuzz_checkpoint_body.cpp)
+  target_compile_options(fuzz_checkpoint_body PRIVATE -g -fsanitize=fuzzer,address,undefined)
+  target_link_options(fuzz_checkpoint_body PRIVATE -fsanitize=fuzzer,address,undefined)
+  target_link_libraries(fuzz_checkpoint_body PRIVATE dragsim_checkpoint dragsim_xxhash)
 endif()

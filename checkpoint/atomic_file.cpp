@@ -1,3 +1,4 @@
+// The one crash-safe write (atomic_file.hpp).
 #include "checkpoint/atomic_file.hpp"
 
 #include <fcntl.h>
@@ -25,18 +26,17 @@ struct Fd {
   }
 };
 
-// fsync the file, close it (NFS reports write errors there), rename it over `path`, and
-// make the rename durable by syncing the folder.
+// fsync a descriptor and close it, checking both: NFS reports deferred write errors at the
+// close of the descriptor that wrote.
+void sync_and_close(Fd& f, const std::string& tmp) {
+  if (::fsync(f.fd) != 0) fail("cannot fsync", tmp, errno);
+  const int fd = f.fd;
+  f.fd = -1;
+  if (::close(fd) != 0) fail("cannot close", tmp, errno);
+}
+
+// Rename the synced file over `path` and make the rename durable by syncing the folder.
 void commit(const std::string& tmp, const fs::path& path) {
-  {
-    Fd f;
-    f.fd = ::open(tmp.c_str(), O_WRONLY | O_CLOEXEC);
-    if (f.fd < 0) fail("cannot reopen", tmp, errno);
-    if (::fsync(f.fd) != 0) fail("cannot fsync", tmp, errno);
-    const int fd = f.fd;
-    f.fd = -1;
-    if (::close(fd) != 0) fail("cannot close", tmp, errno);
-  }
   if (::rename(tmp.c_str(), path.c_str()) != 0) fail("cannot rename " + tmp + " to", path.string(), errno);
   const fs::path parent = path.has_parent_path() ? path.parent_path() : fs::path(".");
   Fd d;
@@ -49,7 +49,13 @@ void commit(const std::string& tmp, const fs::path& path) {
 void write_file_atomically(const fs::path& path, const std::function<void(const std::string&)>& fill) {
   const std::string tmp = path.string() + ".tmp";
   try {
-    fill(tmp);
+    fill(tmp);  // the filler closed its own descriptor, checked (an ofstream's close, H5Fclose)
+    {
+      Fd f;
+      f.fd = ::open(tmp.c_str(), O_WRONLY | O_CLOEXEC);
+      if (f.fd < 0) fail("cannot reopen", tmp, errno);
+      sync_and_close(f, tmp);
+    }
     commit(tmp, path);
   } catch (...) {
     ::unlink(tmp.c_str());  // no partial file survives a failure
@@ -58,7 +64,8 @@ void write_file_atomically(const fs::path& path, const std::function<void(const 
 }
 
 void write_file_atomically(const fs::path& path, const void* data, std::size_t bytes) {
-  write_file_atomically(path, [&](const std::string& tmp) {
+  const std::string tmp = path.string() + ".tmp";
+  try {
     Fd f;
     f.fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
     if (f.fd < 0) fail("cannot create", tmp, errno);
@@ -69,7 +76,12 @@ void write_file_atomically(const fs::path& path, const void* data, std::size_t b
       if (n <= 0) fail("cannot write", path.string(), n < 0 ? errno : EIO);  // ENOSPC, EFBIG, EIO, ...
       done += static_cast<std::size_t>(n);
     }
-  });
+    sync_and_close(f, tmp);  // on the descriptor that wrote
+    commit(tmp, path);
+  } catch (...) {
+    ::unlink(tmp.c_str());  // no partial file survives a failure
+    throw;
+  }
 }
 
 void write_file_atomically(const fs::path& path, const std::string& text) {

@@ -15,8 +15,8 @@ void write_file_atomically(const std::filesystem::path& path, const void* data, 
 void write_file_atomically(const std::filesystem::path& path, const std::string& text);
 
 // For writers that fill the file themselves (an ofstream, libhdf5): `fill` writes the
-// temporary path it is given and throws on failure; the file is then made durable and
-// renamed as above.
+// temporary path it is given, closes it checking the close (an ofstream's close() and its
+// state, H5Fclose), and throws on failure; the file is then made durable and renamed as above.
 void write_file_atomically(const std::filesystem::path& path,
                            const std::function<void(const std::string& temporary)>& fill);
 

@@ -527,9 +527,26 @@ std::string build_fingerprint() {
   return f;
 }
 
+namespace {
+
+// The compiler flags that can change a double's value: contraction, the fast-math family,
+// the target ISA and FPU mode, excess precision and rounding. Optimisation levels, debug
+// information, defines and the like do not (the g++ -O2 and -O3 builds agreed on the CI
+// scenes' digests, PITFALLS.md; an audit's digests decide in any case).
+bool changes_values(const std::string& flag) {
+  static const char* const prefixes[] = {"-ffp-contract", "-ffast-math", "-fno-fast-math", "-m", "-fexcess-precision",
+                                         "-frounding-math", "-funsafe-math", "-ffinite-math", "-fassociative-math",
+                                         "-freciprocal-math", "-fno-signed-zeros", "-fno-trapping-math", "-fcx-"};
+  for (const char* p : prefixes)
+    if (flag.rfind(p, 0) == 0) return true;
+  return false;
+}
+
+}  // namespace
+
 std::string arithmetic_contract(const std::string& fingerprint) {
-  // The fields are "; "-separated; the compiler's name and version, and the optimisation
-  // level among the flags, do not fix the bits (-ffp-contract=off and no fast-math do).
+  // The fields are "; "-separated; the compiler's name and version, and the flags that do
+  // not change values, do not fix the bits.
   std::string contract, field;
   std::size_t at = 0;
   while (at <= fingerprint.size()) {
@@ -543,7 +560,7 @@ std::string arithmetic_contract(const std::string& fingerprint) {
       while (p < field.size()) {
         const std::size_t q = std::min(field.find(' ', p), field.size());
         const std::string flag = field.substr(p, q - p);
-        if (!flag.empty() && flag.rfind("-O", 0) != 0) kept += " " + flag;
+        if (changes_values(flag)) kept += " " + flag;
         p = q + 1;
       }
       field = kept;
@@ -551,6 +568,10 @@ std::string arithmetic_contract(const std::string& fingerprint) {
     contract += (contract.empty() ? "" : "; ") + field;
   }
   return contract;
+}
+
+bool predates_xxh64_digest(const std::string& fingerprint) {
+  return fingerprint.find("; state-digest ") == std::string::npos;
 }
 
 void register_zstd_filter() { init_hdf5(); }

@@ -36,10 +36,15 @@ struct Checkpoint {
 std::string build_fingerprint();
 
 // The part of a fingerprint that fixes the bits: the format version, the byte order and
-// type sizes, the flags but the optimisation level, and the FPU mode; not the compiler's
-// name or version (g++ and clang++ builds give the same bits: tests/compare_compilers.sh).
+// type sizes, the flags that can change values (contraction, fast-math, ISA and FPU mode),
+// the FPU mode and the digest function; not the compiler's name or version, its -O level,
+// -g or defines (g++ and clang++ builds give the same bits: tests/compare_compilers.sh).
 // Two builds with the same contract replay each other's files bitwise, or the digests say not.
 std::string arithmetic_contract(const std::string& fingerprint);
+
+// Files written before the state digest became XXH64 (2026-12-15) record digests of the
+// earlier function: their states restore bitwise, but this build cannot check their digests.
+bool predates_xxh64_digest(const std::string& fingerprint);
 
 // Registers the zstd filter (id 32015) with libhdf5; idempotent.
 void register_zstd_filter();

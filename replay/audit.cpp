@@ -69,8 +69,9 @@ int audit_command(const std::string& dir_path, int threads) {
       std::printf("audit: CANNOT REPLAY: %s was written under another arithmetic contract (format, byte order, "
                   "type sizes, flags or FPU mode), so this build cannot replay it bitwise\n"
                   "  file:  %s\n  this:  %s\n", path.c_str(), meta.fingerprint.c_str(), here.c_str());
-      if (meta.fingerprint.find("state-digest ") == std::string::npos)
-        std::printf("  (the file predates the XXH64 state digest of 2026-12-15: audit it with the build that made it)\n");
+      if (predates_xxh64_digest(meta.fingerprint))
+        std::printf("  (the file predates the XXH64 state digest of 2026-12-15: its states replay bitwise, but its "
+                    "digests can be checked only by a build from before)\n");
       return 2;
     }
     auto logged = digests.find(meta.step);

@@ -80,16 +80,15 @@ void ChainObserver::observe(const std::string& dir, const Simulation& sim) {
   }
   const std::string h5 = base.string() + ".h5";
   write_file_atomically(h5, [&](const std::string& tmp) {
-    const hid_t file = H5Fcreate(tmp.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT);
-    if (file < 0) throw RunFailure("cannot create " + h5);
-    h5_write(file, "first", first, H5T_NATIVE_UINT32, h5);
-    h5_write(file, "second", second, H5T_NATIVE_UINT32, h5);
-    h5_write(file, "normal_force", fn, H5T_NATIVE_DOUBLE, h5);
-    h5_write(file, "tangential_force", ft, H5T_NATIVE_DOUBLE, h5);
-    h5_write(file, "x", b.x, H5T_NATIVE_DOUBLE, h5);
-    h5_write(file, "y", b.y, H5T_NATIVE_DOUBLE, h5);
-    h5_write(file, "radius", b.radius, H5T_NATIVE_DOUBLE, h5);
-    if (H5Fclose(file) < 0) throw RunFailure("cannot close " + h5);
+    H5OutputFile file(tmp, h5);
+    h5_write(file.id(), "first", first, H5T_NATIVE_UINT32, h5);
+    h5_write(file.id(), "second", second, H5T_NATIVE_UINT32, h5);
+    h5_write(file.id(), "normal_force", fn, H5T_NATIVE_DOUBLE, h5);
+    h5_write(file.id(), "tangential_force", ft, H5T_NATIVE_DOUBLE, h5);
+    h5_write(file.id(), "x", b.x, H5T_NATIVE_DOUBLE, h5);
+    h5_write(file.id(), "y", b.y, H5T_NATIVE_DOUBLE, h5);
+    h5_write(file.id(), "radius", b.radius, H5T_NATIVE_DOUBLE, h5);
+    file.close();
   });
   {  // VTK: bodies as points, contacts as lines carrying their forces
     std::ostringstream out;

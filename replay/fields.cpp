@@ -1,3 +1,4 @@
+// The fields observer (fields.hpp).
 #include "replay/fields.hpp"
 
 #include <hdf5.h>
@@ -17,12 +18,20 @@
 namespace dragsim {
 namespace fs = std::filesystem;
 
+namespace {
+constexpr int kMaxSide = 4096;  // 16.8 million bins, 1.6 GB of sums: far past any tracer's frame
+}  // namespace
+
 FieldObserver::FieldObserver(const FieldOptions& o) : o_(o), steps_{o.from, o.to, o.every} {
   if (!(o.bin > 0.0) || !(o.half_width > o.bin))
     throw InputError("fields: need bin > 0 and half-width > bin (got " + std::to_string(o.bin) + ", " +
                      std::to_string(o.half_width) + ")");
   if (o.every < 1 || o.to < o.from) throw InputError("fields: need --every >= 1 and --to >= --from");
-  side_ = static_cast<int>(std::lround(2.0 * o.half_width / o.bin));
+  const double ratio = 2.0 * o.half_width / o.bin;
+  if (!(ratio <= kMaxSide))
+    throw InputError("fields: --half-width " + std::to_string(o.half_width) + " over --bin " + std::to_string(o.bin) +
+                     " makes " + std::to_string(ratio) + " bins a side; at most " + std::to_string(kMaxSide));
+  side_ = static_cast<int>(std::lround(ratio));
   for (auto* v : {&count_, &mass_, &area_, &px_, &py_, &mvxx_, &mvyy_, &mvxy_, &cxx_, &cxy_, &cyx_, &cyy_})
     v->assign(static_cast<std::size_t>(side_) * side_, 0.0);
 }
@@ -35,6 +44,8 @@ long FieldObserver::bin_of(double x, double y) const {
 
 void FieldObserver::begin_run(const std::string& dir, const Simulation& sim, const std::string& replayed_from) {
   if (!sim.has_tracer()) throw InputError(dir + " has no tracer: fields are taken in the tracer's frame");
+  if (!runs_.empty() && 2.0 * sim.bodies().radius[0] != tracer_diameter_)
+    throw InputError(dir + " has another tracer diameter than " + runs_.front() + ": an ensemble is one scene");
   runs_.push_back(dir);
   sources_.push_back(replayed_from);
   tracer_diameter_ = 2.0 * sim.bodies().radius[0];
@@ -148,11 +159,10 @@ void FieldObserver::write(const std::string& first_dir) const {
       {"contact_pressure_yx", &m.contact_yx},  {"contact_pressure_yy", &m.contact_yy}};
   const hsize_t n = static_cast<hsize_t>(side_);
   write_file_atomically(h5, [&](const std::string& tmp) {
-    const hid_t file = H5Fcreate(tmp.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT);
-    if (file < 0) throw RunFailure("cannot create " + h5);
+    H5OutputFile file(tmp, h5);
     for (const auto& [name, values] : datasets)  // [iy][ix]
-      write_h5_dataset(file, name, H5T_NATIVE_DOUBLE, values->data(), {n, n}, h5);
-    if (H5Fclose(file) < 0) throw RunFailure("cannot close " + h5);
+      write_h5_dataset(file.id(), name, H5T_NATIVE_DOUBLE, values->data(), {n, n}, h5);
+    file.close();
   });
 
   // XDMF companion: a 2D co-rectilinear mesh of cell-centred attributes, for ParaView.

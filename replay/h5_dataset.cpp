@@ -1,3 +1,4 @@
+// Plain HDF5 outputs of the analyses (h5_dataset.hpp).
 #include "replay/h5_dataset.hpp"
 
 #include <vector>
@@ -5,6 +6,21 @@
 #include "checkpoint/errors.hpp"
 
 namespace dragsim {
+
+H5OutputFile::H5OutputFile(const std::string& path, const std::string& name)
+    : id_(H5Fcreate(path.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT)), name_(name) {
+  if (id_ < 0) throw RunFailure("cannot create " + name_);
+}
+
+H5OutputFile::~H5OutputFile() {
+  if (id_ >= 0) H5Fclose(id_);
+}
+
+void H5OutputFile::close() {
+  const hid_t id = id_;
+  id_ = -1;
+  if (H5Fclose(id) < 0) throw RunFailure("cannot close " + name_);
+}
 
 void write_h5_dataset(hid_t file, const char* name, hid_t type, const void* data,
                       std::initializer_list<hsize_t> dims, const std::string& path) {

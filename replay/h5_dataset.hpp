@@ -8,6 +8,22 @@
 
 namespace dragsim {
 
+// An HDF5 file created (truncated) at `path` for writing, closed on the way out of an error;
+// close() closes it and throws RunFailure naming `name` if libhdf5 cannot.
+class H5OutputFile {
+ public:
+  H5OutputFile(const std::string& path, const std::string& name);
+  ~H5OutputFile();
+  H5OutputFile(const H5OutputFile&) = delete;
+  H5OutputFile& operator=(const H5OutputFile&) = delete;
+  hid_t id() const { return id_; }
+  void close();
+
+ private:
+  hid_t id_;
+  std::string name_;
+};
+
 // Writes `data` (row-major, dims as given) as dataset `name`; throws RunFailure naming the
 // dataset and `path` (the file, for the message) if libhdf5 refuses.
 void write_h5_dataset(hid_t file, const char* name, hid_t type, const void* data,

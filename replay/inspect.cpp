@@ -22,6 +22,9 @@ const char* replay_verdict(const std::string& fingerprint) {
   if (fingerprint == build_fingerprint()) return " (same build: replays bitwise)";
   if (arithmetic_contract(fingerprint) == arithmetic_contract(build_fingerprint()))
     return " (another compiler, the same arithmetic contract: replays bitwise, the digests decide)";
+  if (predates_xxh64_digest(fingerprint) &&
+      arithmetic_contract(fingerprint + "; state-digest xxh64") == arithmetic_contract(build_fingerprint()))
+    return " (the earlier state-digest function: its states replay bitwise, its digests cannot be checked here)";
   return " (DIFFERENT arithmetic contract: cannot replay bitwise)";
 }
 

@@ -19,6 +19,9 @@ long replay_pass(const std::vector<std::string>& dirs, long from, long to, int t
                  const std::vector<Observer*>& observers) {
   if (dirs.empty()) throw InputError("give at least one run directory");
   if (to < from) throw InputError("need --to >= --from");
+  if (from < 1)
+    throw InputError("the window must start at step 1 or later: a sample needs the forces of a replayed step, and "
+                     "step 0 has none");
   long stepped = 0;
   auto next_wanted = [&](long now) {
     long next = kNoStep;

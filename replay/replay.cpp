@@ -4,12 +4,14 @@
 
 #include <cstdio>
 #include <filesystem>
+#include <nlohmann/json.hpp>
 
 #include "checkpoint/checkpoint.hpp"
 #include "checkpoint/digest_text.hpp"
 #include "checkpoint/errors.hpp"
 #include "checkpoint/restore.hpp"
 #include "checkpoint/run_directory.hpp"
+#include "checkpoint/source_version.hpp"
 #include "engine/simulation.hpp"
 
 namespace dragsim {
@@ -48,7 +50,12 @@ int replay_command(const std::string& dir_path, long step, const std::string& ou
   meta.state_digest = r.sim.state_digest();
   meta.fingerprint = build_fingerprint();
   meta.events_offset = 0;
-  meta.provenance = "{\"replayed_from\": \"" + fs::absolute(r.from_path).string() + "\"}";
+  nlohmann::ordered_json provenance = nlohmann::ordered_json::parse(r.from_meta.provenance.empty() ? "{}" : r.from_meta.provenance,
+                                                           nullptr, false);
+  if (!provenance.is_object()) provenance = nlohmann::ordered_json::object();  // unreadable: start afresh
+  provenance["replayed_from"] = fs::absolute(r.from_path).string();
+  provenance["source_version"] = source_version();  // of this build, which wrote the file
+  meta.provenance = provenance.dump();
   try {
     write_checkpoint(out, r.sim.snapshot(), meta);
   } catch (const CheckpointError& e) {

@@ -17,12 +17,6 @@ struct ReplayedState {
 };
 ReplayedState replay_to(const std::string& dir, long step, int threads, bool stepped = false);
 
-// The first step at or after `now` of a window that samples steps from, from + every, ...
-// (the analyses then advance() from one sample to the next: one thread team per stretch).
-inline long first_sampled_step(long now, long from, long every) {
-  return now <= from ? from : from + (now - from + every - 1) / every * every;
-}
-
 // Restores the nearest checkpoint at or before `step`, re-simulates to it, writes the state
 // as a checkpoint-format HDF5 file at `out`. Returns the exit code.
 int replay_command(const std::string& dir, long step, const std::string& out, int threads);

@@ -71,11 +71,16 @@ SurfaceObserver::SurfaceObserver(const SurfaceOptions& o, std::size_t runs)
     : o_(o), steps_{o.from, o.to, o.every}, current_(o.bins > 0 ? o.bins : 1), single_run_(runs == 1) {
   if (o.bins < 4 || o.every < 1 || o.to < o.from)
     throw InputError("surface: need --bins >= 4, --every >= 1, --to >= --from");
-  per_block_ = std::max(1L, ((o.to - o.from) / o.every + 1) / 10);
+  // Ten time blocks of the samples the pass takes.
+  const long first = steps_.next(o.from);
+  const long samples = first == kNoStep ? 0 : (o.to - first) / o.every + 1;
+  per_block_ = std::max(1L, samples / 10);
 }
 
 void SurfaceObserver::begin_run(const std::string& dir, const Simulation& sim, const std::string&) {
   if (!sim.has_tracer()) throw InputError(dir + " has no tracer");
+  if (!runs_.empty() && sim.bodies().radius[0] != tracer_radius_)
+    throw InputError(dir + " has another tracer diameter than " + runs_.front() + ": an ensemble is one scene");
   runs_.push_back(dir);
   const Bodies& b = sim.bodies();
   const double a = b.radius[0];
@@ -85,7 +90,9 @@ void SurfaceObserver::begin_run(const std::string& dir, const Simulation& sim, c
   for (std::size_t i = 1; i < b.size(); ++i) {
     d = std::min(d, 2.0 * b.radius[i]);
     grain_area += M_PI * b.radius[i] * b.radius[i];
-    e += restitution_coefficient(model.normal_stiffness, model.normal_damping, reduced_mass(b.mass[i], b.mass[0]));
+    // A prescribed (velocity-driven) tracer has infinite mass: the pair's mass is the grain's.
+    const double pair_mass = b.inv_mass[0] == 0.0 ? b.mass[i] : reduced_mass(b.mass[i], b.mass[0]);
+    e += restitution_coefficient(model.normal_stiffness, model.normal_damping, pair_mass);
   }
   tracer_radius_ = a;
   phi_sum_ += grain_area / (model.box_x * model.box_y);
@@ -129,7 +136,7 @@ void SurfaceObserver::observe(const std::string&, const Simulation& sim) {
   current_.samples += 1;
   current_.speed += std::sqrt(vtx * vtx + vty * vty);
   current_.drag += sim.force_balance().tracer_contact_x;
-  if (single_run_ && ++in_block_ == per_block_) {
+  if (single_run_ && ++in_block_ == per_block_ && groups_.size() < 9) {  // the tenth takes the rest
     groups_.push_back(current_);
     current_ = SurfaceProfile(o_.bins);
     in_block_ = 0;

@@ -44,4 +44,5 @@ set_tests_properties(SlurmSweepEqualsLocalSweep PROPERTIES SKIP_RETURN_CODE 77 T
 # An install into a temporary prefix and the CPack .deb, each run from its own files.
 add_test(NAME InstallAndDebianPackageRunTheDemo
          COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/install/test_install.sh ${CMAKE_BINARY_DIR})
-set_tests_properties(InstallAndDebianPackageRunTheDemo PROPERTIES TIMEOUT 300)
+# Serial: cpack builds the preinstall target in the live build tree.
+set_tests_properties(InstallAndDebianPackageRunTheDemo PROPERTIES TIMEOUT 300 RUN_SERIAL TRUE)

@@ -700,9 +700,12 @@ TEST(CheckpointFingerprint, ArithmeticContractIgnoresTheCompilerOnly) {
                                       "-fno-fast-math -msse2 -mfpmath=sse; flt-eval 0; sse2");
   EXPECT_EQ(arithmetic_contract(with("gcc 12.2.0", "clang 14.0.6 ")), arithmetic_contract(gcc));
   EXPECT_EQ(arithmetic_contract(with("-O2", "-O3")), arithmetic_contract(gcc));
+  EXPECT_EQ(arithmetic_contract(with("-O2", "-O0 -g -DNDEBUG")), arithmetic_contract(gcc));  // a Debug build
   for (const auto& [from, to] : {std::pair<std::string, std::string>{"little-endian", "big-endian"},
                                  {"v1;", "v2;"},
                                  {"-ffp-contract=off ", ""},
+                                 {"-fno-fast-math", "-ffast-math"},
+                                 {"-msse2 -mfpmath=sse", "-mfpmath=387"},
                                  {"flt-eval 0", "flt-eval 2"},
                                  {"; sse2", "; sse2; fast-math"}})
     EXPECT_NE(arithmetic_contract(with(from, to)), arithmetic_contract(gcc)) << from << " -> " << to;

@@ -41,14 +41,18 @@ std::vector<double> read_field(const std::string& path, const char* name) {
 
 }  // namespace
 
-// The analyses advance from one sampled step to the next: the first one at or after the
-// replayed step, then every `every`.
-TEST(Fields, FirstSampledStepIsTheWindowsFirstStepNotBeforeNow) {
-  EXPECT_EQ(dragsim::first_sampled_step(5, 10, 3), 10);   // before the window: its start
-  EXPECT_EQ(dragsim::first_sampled_step(10, 10, 3), 10);  // at its start
-  EXPECT_EQ(dragsim::first_sampled_step(11, 10, 3), 13);  // between samples: the next
-  EXPECT_EQ(dragsim::first_sampled_step(13, 10, 3), 13);  // on a sample
-  EXPECT_EQ(dragsim::first_sampled_step(14, 10, 1), 14);
+// The replay pass advances from one wanted step to the next: a window's steps are its start,
+// then every `every`, up to its end, and none after it (kNoStep ends the pass).
+TEST(Fields, SampleStepsAreTheWindowsGridNotBeforeNowNorAfterItsEnd) {
+  const dragsim::SampleSteps w{10, 19, 3};
+  EXPECT_EQ(w.next(5), 10);   // before the window: its start
+  EXPECT_EQ(w.next(10), 10);  // at its start
+  EXPECT_EQ(w.next(11), 13);  // between samples: the next
+  EXPECT_EQ(w.next(13), 13);  // on a sample
+  EXPECT_EQ(w.next(19), 19);  // the last grid step at the end
+  EXPECT_EQ(w.next(20), dragsim::kNoStep);
+  EXPECT_EQ((dragsim::SampleSteps{10, 18, 3}.next(17)), dragsim::kNoStep);  // 19 is past the end
+  EXPECT_EQ((dragsim::SampleSteps{14, 14, 1}.next(14)), 14);
 }
 
 TEST(Fields, OneSampleMatchesAHandCalculationFromTheExportedState) {
@@ -463,4 +467,23 @@ TEST(FieldsWallContacts, NormalAndTangentialForcesOfGrainsOnTheWallsAndNoneOffTh
   EXPECT_NEAR(walls[3].tangential_force, -mu * walls[3].normal_force, 1e-15) << "sliding: on Coulomb's limit";
   // The engine's own x-momentum sink (summed in the gather) agrees: round-off.
   EXPECT_NEAR(sim.force_balance().wall_x, wall_x, 1e-15);
+}
+
+// A restored engine has no force evaluation until it steps: wall_contacts refuses it (with
+// empty pair buffers the whole body force would pass for the wall's), and answers after a step.
+TEST(FieldsWallContacts, ARestoredEngineRefusesUntilItSteps) {
+  using namespace dragsim;
+  Model m = still_model(20.0, 20.0, YBoundary::walls);
+  Bodies b;
+  b.add(10.0, 0.45, 1.0, 1.0);  // pressed 0.05 into the bottom wall
+  b.add(5.0, 10.0, 1.0, 1.0);
+  Simulation live(m, std::move(b), false);
+  std::vector<WallContact> walls;
+  live.wall_contacts(walls);
+  ASSERT_EQ(walls.size(), 1u);
+  Simulation restored = Simulation::restore(m, live.snapshot(), false);
+  EXPECT_THROW(restored.wall_contacts(walls), std::logic_error);
+  restored.step();
+  EXPECT_NO_THROW(restored.wall_contacts(walls));
+  EXPECT_EQ(walls.size(), 1u);
 }

@@ -16,6 +16,7 @@
 #include <thread>
 
 #include "checkpoint/checkpoint.hpp"
+#include "checkpoint/digest_text.hpp"
 #include "checkpoint/restore.hpp"
 #include "checkpoint/run_directory.hpp"
 #include "engine/simulation.hpp"
@@ -337,6 +338,39 @@ TEST_F(Restart, ResumeOverACorruptEventStreamTail) {
   EXPECT_EQ(read_event_stream(stream.string()).tail, StreamTail::clean);
   EXPECT_EQ(digest_of(dir), digest_of(whole()));
   EXPECT_EQ(events_of(dir), events_of(whole()));
+}
+
+// A run from before the XXH64 state digest (its fingerprint has no digest function): resume
+// cannot check its digests and says so, naming branch as the way on; inspect says the same.
+// A resume that changes threads rewrites scenario.toml, so the summary's scenario_xxh64 is
+// still the hash of DIR/scenario.toml.
+TEST_F(Restart, OlderDigestFilesAreNamedAndResumedScenariosKeepTheirHash) {
+  const fs::path old = root_ / "older_digest";
+  fs::copy(whole(), old, fs::copy_options::recursive);
+  for (const auto& [step, path] : RunDirectory(old).list_checkpoints()) {
+    Checkpoint c = read_checkpoint(path.string());
+    const std::string tag = "; state-digest xxh64";
+    ASSERT_NE(c.meta.fingerprint.find(tag), std::string::npos);
+    c.meta.fingerprint.erase(c.meta.fingerprint.find(tag), tag.size());
+    write_checkpoint(path.string(), c.state, c.meta);
+  }
+  fs::remove(old / "summary.json");
+  int code = -1;
+  std::string out = output_of(kBinary + " resume " + old.string() + " --quiet", &code);
+  EXPECT_EQ(code, 2) << out;
+  EXPECT_NE(out.find("predates the XXH64 state digest"), std::string::npos) << out;
+  EXPECT_NE(out.find("dragsim branch"), std::string::npos) << out;
+  out = output_of(kBinary + " inspect " + (old / "checkpoints/step_000000000500.h5").string(), &code);
+  EXPECT_EQ(code, 0) << out;
+  EXPECT_NE(out.find("the earlier state-digest function"), std::string::npos) << out;
+
+  const fs::path split = root_ / "resumed_threads";
+  ASSERT_EQ(sh(kBinary + " run " + kDemo + " --out " + split.string() + " --quiet --steps 1000" + sets()), 0);
+  out = output_of(kBinary + " resume " + split.string() + " --quiet --steps 1500 --threads 2", &code);
+  ASSERT_EQ(code, 0) << out;
+  const nlohmann::json summary = nlohmann::json::parse(slurp(split / "summary.json"));
+  EXPECT_EQ(summary.at("provenance").at("scenario_xxh64").get<std::string>(), text_digest(slurp(split / "scenario.toml")));
+  EXPECT_NE(slurp(split / "scenario.toml").find("threads = 2"), std::string::npos);
 }
 
 // Finished runs and empty runs: resume on a finished run exits 0 and says so; with no

@@ -1,5 +1,6 @@
 # Writes OUT (a header) with DRAGSIM_SOURCE_VERSION: "git <commit>" plus " (modified)" when
-# the tracked sources differ from it, or, without git, "sha256 <hash of the sources>".
+# the sources the build compiles (engine, checkpoint, replay, tools, CMakeLists.txt; tracked or
+# not, ignored files aside) differ from it, or, without git, "sha256 <hash of the sources>".
 # Run at every build (cmake -P), so a rebuilt binary never reports a stale version; the
 # header is rewritten only when the text changes, so an unchanged tree rebuilds nothing.
 # Usage: cmake -DSOURCE_DIR=... -DOUT=... -P source_version.cmake
@@ -9,7 +10,9 @@ if(GIT AND EXISTS "${SOURCE_DIR}/.git")
   execute_process(COMMAND ${GIT} -C "${SOURCE_DIR}" rev-parse HEAD OUTPUT_VARIABLE commit
                   OUTPUT_STRIP_TRAILING_WHITESPACE RESULT_VARIABLE git_failed ERROR_QUIET)
   if(NOT git_failed)
-    execute_process(COMMAND ${GIT} -C "${SOURCE_DIR}" status --porcelain --untracked-files=no
+    # Untracked files count where the build globs sources (a new .cpp is compiled in).
+    execute_process(COMMAND ${GIT} -C "${SOURCE_DIR}" status --porcelain -- engine checkpoint replay tools
+                            CMakeLists.txt
                     OUTPUT_VARIABLE changes OUTPUT_STRIP_TRAILING_WHITESPACE ERROR_QUIET)
     set(version "git ${commit}")
     if(changes)

@@ -48,8 +48,9 @@ LoadedState load_state(const std::string& source, long step, int threads) {
   return loaded;
 }
 
+// Closes the file, checking the close too (NFS reports write errors there).
 void check_written(std::ofstream& out, const std::string& path) {
-  out.flush();
+  out.close();
   if (!out) throw RunFailure("cannot write " + path + " (disk full or not writable?)");
 }
 

@@ -179,6 +179,12 @@ int resume_command(const ResumeOptions& options) {
     if (arithmetic_contract(ckpt.meta.fingerprint) != arithmetic_contract(build_fingerprint()))
       say("warning: " + path.string() + " was written under another arithmetic contract (" + ckpt.meta.fingerprint +
           "); this build (" + build_fingerprint() + ") may not continue it bitwise");
+    if (predates_xxh64_digest(ckpt.meta.fingerprint)) {
+      skip("it predates the XXH64 state digest of 2026-12-15, so this build cannot check its recorded digest; "
+           "its state restores bitwise: continue it with dragsim branch " + path.string() +
+           " --out NEW_DIR, or resume it with the build that made it");
+      continue;
+    }
     const long step = ckpt.meta.step;
     const std::uint64_t digest = ckpt.meta.state_digest, events_offset = ckpt.meta.events_offset;
     std::optional<Simulation> restored;
@@ -208,6 +214,9 @@ int resume_command(const ResumeOptions& options) {
       return 0;
     }
     dir.write_record(record);
+    // scenario.toml stays the scenario as run: the checkpoint's physics with this resume's
+    // output settings and threads (what every file's scenario_xxh64 is the hash of).
+    write_file_atomically(dir.scenario(), scenario.to_toml());
     say("resuming from " + path.string() + " (step " + std::to_string(step) + ", digest " + hex_digest(digest) +
         ") to step " + std::to_string(record.target_step));
     return drive_run(sim, scenario, dir, record, DriverOptions{options.quiet, false, events_offset}, say);
