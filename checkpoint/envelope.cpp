@@ -1,8 +1,8 @@
 // The envelope of a checkpoint file: the 512-byte user-block header in front of the HDF5
-// part (magic, version, length, XXH64 checksums; layout at the top of checkpoint.cpp) and
-// the crash-safe commit. It must never let unverified bytes through, never leave a
-// temporary file behind on failure, and never replace the target before the new file is
-// complete and on disk.
+// part (magic, version, length, XXH64 checksums; layout at the top of checkpoint.cpp), and
+// the checkpoint's durable write through write_file_atomically. It must never let unverified
+// bytes through, never leave a temporary file behind on failure, and never replace the
+// target before the new file is complete and on disk.
 #include <fcntl.h>
 #include <sys/stat.h>
 #include <unistd.h>

@@ -1,13 +1,9 @@
 #include "checkpoint/run_directory.hpp"
 
-
 #include <algorithm>
-#include <cerrno>
 #include <cstdio>
-#include <cstring>
 #include <fstream>
 #include <nlohmann/json.hpp>
-#include <sstream>
 
 #include "checkpoint/atomic_file.hpp"
 #include "checkpoint/errors.hpp"

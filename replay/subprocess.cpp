@@ -40,8 +40,8 @@ int run_program(const std::vector<std::string>& argv) {
 
 void draw_plot(const std::string& script, const std::vector<std::string>& args) {
   const fs::path path = installation().data / "tools" / script;
-  // h5py in the script reads our files with our zstd filter, and only with it (PITFALLS.md:
-  // other plugins in the search path can break the read).
+  // h5py in the script reads our files with our zstd filter; unless the user chose a plugin
+  // path, only ours is searched (PITFALLS.md: other plugins in the path can break the read).
   if (!std::getenv("HDF5_PLUGIN_PATH")) setenv("HDF5_PLUGIN_PATH", installation().hdf5_plugins.c_str(), 1);
   if (!fs::exists("/usr/bin/python3") || !fs::exists(path)) {
     std::fprintf(stderr, "note: no PNG (/usr/bin/python3 or %s missing)\n", path.c_str());

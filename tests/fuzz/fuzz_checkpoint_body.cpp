@@ -7,8 +7,8 @@
 // An input is a whole checkpoint file (seed the corpus with real ones). Bytes [0, 512) are
 // ignored and rewritten the way envelope.cpp's seal() writes them (magic, version, user
 // block size, length, XXH64 of [512, size), XXH64 of the header with its own field read as
-// zero), using libxxhash, not the project's copy of XXH64: were the two to disagree, every
-// input would be refused at the envelope and coverage would stay at the old harness's.
+// zero), calling libxxhash itself rather than the envelope's code, so that a mistake there
+// shows up as inputs refused at the envelope (coverage would stay at the old harness's).
 // The custom mutator only mutates bytes from 512 on and re-seals, so corpus entries and
 // crash files are valid envelopes that `dragsim` itself would hand to libhdf5.
 //
