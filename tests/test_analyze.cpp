@@ -76,10 +76,19 @@ TEST_F(Analyze, OnePassEqualsTheSeparateCommandsByteForByte) {
   }
 }
 
+// Each refusal exits 2 and says why.
 TEST_F(Analyze, RefusesAnEmptyRequestAndChainsBeforeAStep) {
   const std::string run = (root_ / "run").string();
-  EXPECT_EQ(sh(kBinary + " analyze " + run + " --from 300 --to 400"), 2);  // nothing asked for
-  EXPECT_EQ(sh(kBinary + " analyze " + run + " --from 0 --to 400 --chains-every 100"), 2);
-  EXPECT_EQ(sh(kBinary + " analyze " + run + " --from 400 --to 300 --fields"), 2);
-  EXPECT_EQ(sh(kBinary + " analyze " + run + " --from 300 --to 1200 --fields"), 2);  // past the run's end
+  const std::pair<std::string, std::string> cases[] = {
+      {" --from 300 --to 400", "ask for at least one of --fields, --surface, --chains-every"},
+      {" --from 0 --to 400 --chains-every 100", "force chains need --from >= 1"},
+      {" --from 0 --to 400 --fields", "the window must start at step 1 or later"},
+      {" --from 400 --to 300 --fields", "--to >= --from"},
+      {" --from 300 --to 1200 --fields", "beyond the run's last step 900"}};
+  for (const auto& [args, why] : cases) {
+    int code = 0;
+    const std::string out = dragsim_test::output_of(kBinary + " analyze " + run + args, &code);
+    EXPECT_EQ(code, 2) << args << ": " << out;
+    EXPECT_NE(out.find(why), std::string::npos) << args << ": " << out;
+  }
 }

@@ -297,7 +297,9 @@ TEST(FieldsClosedForm, ContactPressureOfAStaticTriangularLatticeIsSqrt3KDeltaOve
 // A random small packing between walls, frictional and moving (dashpots and tangential
 // springs at work, three steps run), with the tracer touching grains and grains touching both
 // walls. The grid covers the whole box, so the sum over bins of contact stress x bin area x
-// samples must be the state's whole contact virial, computed here independently:
+// samples must be the state's whole contact virial, summed here apart from the binning (the
+// forces are the engine's own force_chain and wall_contacts, so what this checks is the
+// branch split and the binning, not the forces):
 //   sum over force-chain pairs of r_ij (x) f_ij  +  sum over wall contacts of (r_i - c) (x) f,
 // with f = f_n n + f_t t, t = e_z x n, and for a wall c the foot of the body's centre on the
 // wall plane (y = 0 or L_y; the convention that makes the box's total the wall pressure, see
@@ -486,4 +488,30 @@ TEST(FieldsWallContacts, ARestoredEngineRefusesUntilItSteps) {
   restored.step();
   EXPECT_NO_THROW(restored.wall_contacts(walls));
   EXPECT_EQ(walls.size(), 1u);
+}
+
+// The branch split, bin by bin, with a tracer larger than the grain: tracer (R = 3) at the
+// origin, grain (R = 0.5) 3.4 to its right, overlap delta = 0.1, at rest, k_n = 1, so the
+// pair pushes with f = k delta = 0.1 along the line of centres. The grain's bin gets its own
+// branch (R_g - delta/2) f = 0.45 x 0.1 and the tracer's bin the tracer's (R_t - delta/2) f =
+// 2.95 x 0.1 (1 x 1 bins, one sample), nothing elsewhere; the two add to r f = 3.4 x 0.1.
+TEST(FieldsClosedForm, EachBodysBranchGoesToItsOwnBin) {
+  Bodies b;
+  b.add(10.0, 10.0, 6.0, 36.0);   // the tracer, D = 6
+  b.add(13.4, 10.0, 1.0, 1.0);    // the grain
+  Simulation sim(still_model(20.0, 20.0, YBoundary::periodic), std::move(b), true);
+  const FieldMaps m = observed(sim, 1.0, 5.0);
+  const int side = m.side;
+  auto at = [&](double x, double y) { return static_cast<std::size_t>(std::floor(y + 5.0) * side + std::floor(x + 5.0)); };
+  const std::size_t tracer = at(0.0, 0.0), grain = at(3.4, 0.0);
+  // delta is a difference of coordinates near 10 (round-off ~2e-15), times a branch below 3.
+  EXPECT_NEAR(m.contact_xx[tracer], 2.95 * 0.1, 1e-14);
+  EXPECT_NEAR(m.contact_xx[grain], 0.45 * 0.1, 1e-14);
+  EXPECT_GT(m.contact_xx[tracer], 6.0 * m.contact_xx[grain]);  // not a half-and-half split
+  double rest = 0.0;
+  for (std::size_t k = 0; k < m.contact_xx.size(); ++k) {
+    if (k != tracer && k != grain) rest += std::fabs(m.contact_xx[k]);
+    rest += std::fabs(m.contact_xy[k]) + std::fabs(m.contact_yx[k]) + std::fabs(m.contact_yy[k]);
+  }
+  EXPECT_EQ(rest, 0.0);
 }
