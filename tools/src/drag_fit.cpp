@@ -50,30 +50,48 @@ bool minimize(Residuals residuals, Eigen::VectorXd& x) {
   return info >= 1 && info <= 4 && x.allFinite();
 }
 
+// The runs of one density in the speed window whose noisy variable has an error (V's for
+// force-driven runs, F's for velocity-driven ones); `fit` gets their count and phi.
+std::vector<DragPoint> in_window(const std::vector<DragPoint>& all, double v_low, double v_high, bool f_noisy,
+                                 DensityFit& fit) {
+  std::vector<DragPoint> p;
+  for (const DragPoint& d : all)
+    if (d.speed >= v_low && d.speed <= v_high && (f_noisy ? d.force_error : d.speed_error) > 0.0) p.push_back(d);
+  fit.points = static_cast<int>(p.size());
+  if (!p.empty()) fit.phi = p[0].phi;
+  return p;
+}
+
+// Weighted least squares of F = F0 + alpha V^2: the normal equations of a line in V^2.
+// False when all points share one speed (no slope).
+bool line_in_v2(const std::vector<DragPoint>& p, const std::function<double(const DragPoint&)>& weight,
+                double& f0, double& alpha) {
+  double sw = 0, sx = 0, sy = 0, sxx = 0, sxy = 0;
+  for (const DragPoint& d : p) {
+    const double w = weight(d), x = d.speed * d.speed;
+    sw += w;
+    sx += w * x;
+    sy += w * d.force;
+    sxx += w * x * x;
+    sxy += w * x * d.force;
+  }
+  const double det = sw * sxx - sx * sx;
+  alpha = (sw * sxy - sx * sy) / det;
+  f0 = (sy - alpha * sx) / sw;
+  return det > 0.0;
+}
+
 }  // namespace
 
 DensityFit fit_density(const std::vector<DragPoint>& all, double v_low, double v_high) {
   DensityFit fit;
-  std::vector<DragPoint> p;
-  for (const DragPoint& d : all)
-    if (d.speed >= v_low && d.speed <= v_high && d.speed_error > 0.0) p.push_back(d);
-  fit.points = static_cast<int>(p.size());
-  if (p.empty()) return fit;
-  fit.phi = p[0].phi;
+  const std::vector<DragPoint> p = in_window(all, v_low, v_high, false, fit);
   if (p.size() < 3) return fit;
   // Start from the straight line F = F0 + alpha V^2 (ordinary least squares).
-  double sv = 0, sf = 0, svv = 0, svf = 0;
-  for (const DragPoint& d : p) {
-    const double v2 = d.speed * d.speed;
-    sv += v2;
-    sf += d.force;
-    svv += v2 * v2;
-    svf += v2 * d.force;
-  }
-  const double n = p.size();
-  const double alpha0 = (n * svf - sv * sf) / (n * svv - sv * sv);
+  double f0 = 0.0, alpha0 = 0.0;
+  line_in_v2(p, [](const DragPoint&) { return 1.0; }, f0, alpha0);
   Eigen::VectorXd x(2);
-  x << (sf - alpha0 * sv) / n, std::max(alpha0, 1e-6);
+  x << f0, std::max(alpha0, 1e-6);
   Residuals r{2, static_cast<int>(p.size()), [&](const Eigen::VectorXd& q, Eigen::VectorXd& out) {
                 for (std::size_t i = 0; i < p.size(); ++i) {
                   const double excess = std::max(p[i].force - q[0], 0.0);
@@ -88,27 +106,13 @@ DensityFit fit_density(const std::vector<DragPoint>& all, double v_low, double v
 
 DensityFit fit_density_velocity(const std::vector<DragPoint>& all, double v_low, double v_high) {
   DensityFit fit;
-  std::vector<DragPoint> p;
-  for (const DragPoint& d : all)
-    if (d.speed >= v_low && d.speed <= v_high && d.force_error > 0.0) p.push_back(d);
-  fit.points = static_cast<int>(p.size());
-  if (p.empty()) return fit;
-  fit.phi = p[0].phi;
+  const std::vector<DragPoint> p = in_window(all, v_low, v_high, true, fit);
   if (p.size() < 3) return fit;
-  // Minimise sum w (F - F0 - alpha V^2)^2, w = 1/err^2: the normal equations of a line in V^2.
-  double sw = 0, sx = 0, sy = 0, sxx = 0, sxy = 0;
-  for (const DragPoint& d : p) {
-    const double w = 1.0 / (d.force_error * d.force_error), x = d.speed * d.speed;
-    sw += w;
-    sx += w * x;
-    sy += w * d.force;
-    sxx += w * x * x;
-    sxy += w * x * d.force;
-  }
-  const double det = sw * sxx - sx * sx;
-  if (!(det > 0.0)) return fit;  // one speed only: no slope
-  fit.alpha = (sw * sxy - sx * sy) / det;
-  fit.yield_force = (sy - fit.alpha * sx) / sw;
+  double f0 = 0.0, alpha = 0.0;
+  const auto weight = [](const DragPoint& d) { return 1.0 / (d.force_error * d.force_error); };
+  if (!line_in_v2(p, weight, f0, alpha)) return fit;  // one speed only: no slope
+  fit.alpha = alpha;
+  fit.yield_force = f0;
   fit.ok = std::isfinite(fit.alpha) && fit.alpha > 0.0;
   return fit;
 }
