@@ -28,13 +28,18 @@ long replay_pass(const std::vector<std::string>& dirs, long from, long to, int t
     for (const Observer* o : observers) next = std::min(next, o->next_step(now));
     return next;
   };
+  // Only steps the runs had: a window past a run's end would invent a trajectory. Every run
+  // is checked before the first is replayed, so a bad ensemble costs no replay.
   for (const std::string& dir : dirs) {
-    // Only steps the run had: a window past its end would invent a trajectory.
     const RunDirectory run(dir);
-    if (fs::exists(run.record()) && to > run.read_record().target_step)
+    if (!fs::exists(run.record())) continue;  // replay_to names what is missing
+    const long last = run.read_record().target_step;
+    if (to > last)
       throw InputError("the window ends at step " + std::to_string(to) + ", beyond the run's last step " +
-                       std::to_string(run.read_record().target_step) + " (" + run.record().string() + ")");
-    ReplayedState r = replay_to(dir, std::max(from, 1L), threads, true);
+                       std::to_string(last) + " (" + run.record().string() + ")");
+  }
+  for (const std::string& dir : dirs) {
+    ReplayedState r = replay_to(dir, from, threads, true);
     Simulation& sim = r.sim;
     stepped += sim.step_count() - r.from_meta.step;
     for (Observer* o : observers) o->begin_run(dir, sim, r.from_path);

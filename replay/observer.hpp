@@ -34,8 +34,8 @@ class Observer {
   virtual void end_run(const std::string& dir) { (void)dir; }
 };
 
-// Replays each run over [from, to] from its nearest checkpoint strictly before max(from, 1)
-// (the forces need one replayed step) and feeds the observers, advancing from one wanted
+// Replays each run over [from, to] (from >= 1) from its nearest checkpoint strictly before
+// `from` (the forces need one replayed step) and feeds the observers, advancing from one wanted
 // step to the next in one stretch. Returns how many steps each run was stepped, summed.
 long replay_pass(const std::vector<std::string>& dirs, long from, long to, int threads,
                  const std::vector<Observer*>& observers);
