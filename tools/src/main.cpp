@@ -72,6 +72,20 @@ void check_denormal_mode() {
 #endif
 }
 
+// The run directories and the replayed window [--from, --to] sampled --every steps, which
+// fields, surface and analyze share. Returns the three options so a caller can require them.
+struct WindowOptions {
+  CLI::Option *dirs, *from, *to;
+};
+WindowOptions add_window(CLI::App* command, std::vector<std::string>& dirs, long& from, long& to, long& every) {
+  WindowOptions w;
+  w.dirs = command->add_option("dirs", dirs, "run directories (several: an ensemble of seeds)");
+  w.from = command->add_option("--from", from, "first step of the window")->check(at_least(0));
+  w.to = command->add_option("--to", to, "last step of the window")->check(at_least(0));
+  command->add_option("--every", every, "steps between samples (default 100)")->check(at_least(1));
+  return w;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -152,10 +166,8 @@ int main(int argc, char** argv) {
   std::vector<std::string> fields_dirs;
   dragsim::FieldOptions fields;
   CLI::App* fields_cmd = app.add_subcommand("fields", "fields in the tracer frame over a window, by replay");
-  fields_cmd->add_option("dirs", fields_dirs, "run directories (several: an ensemble of seeds)")->required();
-  fields_cmd->add_option("--from", fields.from, "first step of the window")->required()->check(at_least(0));
-  fields_cmd->add_option("--to", fields.to, "last step of the window")->required()->check(at_least(0));
-  fields_cmd->add_option("--every", fields.every, "steps between samples (default 100)")->check(at_least(1));
+  const WindowOptions fields_window = add_window(fields_cmd, fields_dirs, fields.from, fields.to, fields.every);
+  for (CLI::Option* o : {fields_window.dirs, fields_window.from, fields_window.to}) o->required();
   fields_cmd->add_option("--bin", fields.bin, "bin side in d (default 2)");
   fields_cmd->add_option("--half-width", fields.half_width, "the grid spans +-this around the tracer (default 25)");
   fields_cmd->add_option("--threads", fields.threads, "threads")->check(at_least(1));
@@ -164,14 +176,10 @@ int main(int argc, char** argv) {
   dragsim::SurfaceOptions surface;
   std::string surface_profile;
   CLI::App* surface_cmd = app.add_subcommand("surface", "surface flow, separation angle and pressure round the tracer");
-  surface_cmd->add_option("dirs", surface_dirs, "run directories (several: an ensemble of seeds)");
-  CLI::Option* surface_from =
-      surface_cmd->add_option("--from", surface.from, "first step of the window")->check(at_least(0));
-  CLI::Option* surface_to =
-      surface_cmd->add_option("--to", surface.to, "last step of the window")->check(at_least(0));
+  // Not required: --profile needs neither (checked below).
+  const WindowOptions surface_window = add_window(surface_cmd, surface_dirs, surface.from, surface.to, surface.every);
   surface_cmd->add_option("--profile", surface_profile,
                           "fit theta0 to a given profile instead (CSV with columns theta_deg,count,u_theta)");
-  surface_cmd->add_option("--every", surface.every, "steps between samples (default 100)")->check(at_least(1));
   surface_cmd->add_option("--bins", surface.bins, "theta bins over [0, pi] (default 36)");
   surface_cmd->add_option("--out", surface.out, "output stem (default DIR/surface/surface_FROM_TO)");
 
@@ -179,10 +187,8 @@ int main(int argc, char** argv) {
   dragsim::AnalyzeOptions analyze;
   CLI::App* analyze_cmd =
       app.add_subcommand("analyze", "one replay pass over a window for fields, surface flow and force chains");
-  analyze_cmd->add_option("dirs", analyze_dirs, "run directories (several: an ensemble of seeds)")->required();
-  analyze_cmd->add_option("--from", analyze.from, "first step of the window")->required()->check(at_least(0));
-  analyze_cmd->add_option("--to", analyze.to, "last step of the window")->required()->check(at_least(0));
-  analyze_cmd->add_option("--every", analyze.every, "steps between samples (default 100)")->check(at_least(1));
+  const WindowOptions analyze_window = add_window(analyze_cmd, analyze_dirs, analyze.from, analyze.to, analyze.every);
+  for (CLI::Option* o : {analyze_window.dirs, analyze_window.from, analyze_window.to}) o->required();
   analyze_cmd->add_flag("--fields", analyze.fields, "fields in the tracer frame (as dragsim fields)");
   analyze_cmd->add_flag("--surface", analyze.surface, "surface flow and pressure (as dragsim surface)");
   analyze_cmd->add_option("--chains-every", analyze.chains_every, "force chains every M steps from --from (as dragsim chains)")
@@ -241,11 +247,11 @@ int main(int argc, char** argv) {
     if (*fields_cmd) return dragsim::fields_command(fields_dirs, fields);
     if (*surface_cmd) {
       if (!surface_profile.empty()) {
-        if (!surface_dirs.empty() || surface_from->count() || surface_to->count())
+        if (!surface_dirs.empty() || surface_window.from->count() || surface_window.to->count())
           throw dragsim::InputError("surface --profile FILE fits a given profile: give no run directory or window");
         return dragsim::surface_profile_command(surface_profile, surface.out);
       }
-      if (surface_dirs.empty() || !surface_from->count() || !surface_to->count())
+      if (surface_dirs.empty() || !surface_window.from->count() || !surface_window.to->count())
         throw dragsim::InputError("surface: give run directories with --from and --to (or --profile FILE.csv)");
       return dragsim::surface_command(surface_dirs, surface);
     }
