@@ -9,6 +9,12 @@ namespace dragsim {
 
 inline double reduced_mass(double m1, double m2) { return m1 * m2 / (m1 + m2); }
 
+// A grain's pair mass against the tracer: a velocity-driven (prescribed) tracer moves as if
+// of infinite mass, so the pair's mass is the grain's.
+inline double pair_mass_with_tracer(double grain_mass, double tracer_mass, bool prescribed) {
+  return prescribed ? grain_mass : reduced_mass(grain_mass, tracer_mass);
+}
+
 // e = 0 when the pair is overdamped (it never rebounds).
 inline double restitution_coefficient(double stiffness, double damping, double pair_mass) {
   const double b = damping / (2.0 * pair_mass);

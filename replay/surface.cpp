@@ -90,8 +90,7 @@ void SurfaceObserver::begin_run(const std::string& dir, const Simulation& sim, c
   for (std::size_t i = 1; i < b.size(); ++i) {
     d = std::min(d, 2.0 * b.radius[i]);
     grain_area += M_PI * b.radius[i] * b.radius[i];
-    // A prescribed (velocity-driven) tracer has infinite mass: the pair's mass is the grain's.
-    const double pair_mass = b.inv_mass[0] == 0.0 ? b.mass[i] : reduced_mass(b.mass[i], b.mass[0]);
+    const double pair_mass = pair_mass_with_tracer(b.mass[i], b.mass[0], b.inv_mass[0] == 0.0);  // 0: prescribed
     e += restitution_coefficient(model.normal_stiffness, model.normal_damping, pair_mass);
   }
   tracer_radius_ = a;

@@ -99,8 +99,7 @@ std::string write_summary(const Simulation& sim, const Scenario& scenario, const
                       {"large_wall", e_of(ml)}};
   double e_tracer = NAN;
   if (has_tracer) {
-    // A velocity-driven tracer is prescribed (infinite mass): the pair's mass is the grain's.
-    const auto with_tracer = [&](double m) { return velocity_drive ? m : reduced_mass(m, mt); };
+    const auto with_tracer = [&](double m) { return pair_mass_with_tracer(m, mt, velocity_drive); };
     restitution["small_tracer"] = e_of(with_tracer(ms));
     restitution["large_tracer"] = e_of(with_tracer(ml));
     e_tracer = 0.5 * (e_of(with_tracer(ms)) + e_of(with_tracer(ml)));  // 50:50 by number
