@@ -75,9 +75,7 @@ std::vector<std::string> python_digests(const std::vector<fs::path>& files, std:
 class DigestPython : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
-    root_ = fs::temp_directory_path() / ("dragsim_digest_python_" + std::to_string(getpid()));
-    fs::remove_all(root_);
-    fs::create_directories(root_);
+    root_ = dragsim_test::fresh_dir("digest_python");
     ran_ = sh(kBinary + " run " + kDemo + " --out " + quote((root_ / "run").string()) +
               " --quiet --steps 300 --set box.lx=40 --set box.ly=30 --set tracer.diameter=6"
               " --set grains.mu_s=0.2 --set walls.mu_s=0.2 --set output.checkpoint_every=150") == 0;

@@ -31,9 +31,7 @@ namespace {
 class Interop : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
-    root_ = fs::temp_directory_path() / ("dragsim_interop_" + std::to_string(getpid()));
-    fs::remove_all(root_);
-    fs::create_directories(root_);
+    root_ = dragsim_test::fresh_dir("interop");
     ASSERT_EQ(sh(kBinary + " run " + kDemo + " --out " + (root_ / "run").string() +
                  " --quiet --steps 900 --set box.lx=40 --set box.ly=30 --set tracer.diameter=6 --set tracer.force=1"
                  " --set output.checkpoint_every=250 --set output.force_chain_every=100"),

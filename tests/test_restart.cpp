@@ -85,9 +85,7 @@ std::vector<std::string> events_of(const fs::path& dir) {
 class Restart : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
-    root_ = fs::temp_directory_path() / ("dragsim_restart_" + std::to_string(getpid()));
-    fs::remove_all(root_);
-    fs::create_directories(root_);
+    root_ = dragsim_test::fresh_dir("restart");
     ASSERT_EQ(sh(kBinary + " run " + kDemo + " --out " + (root_ / "whole").string() + " --quiet --steps 3000" + sets()), 0);
   }
   static void TearDownTestSuite() { fs::remove_all(root_); }

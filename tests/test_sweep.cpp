@@ -22,12 +22,7 @@ namespace fs = std::filesystem;
 namespace {
 
 // An empty scratch directory for one test's sweeps.
-fs::path fresh_root(const std::string& tag) {
-  const fs::path root = fs::temp_directory_path() / ("dragsim_sweep_" + tag + std::to_string(getpid()));
-  fs::remove_all(root);
-  fs::create_directories(root);
-  return root;
-}
+fs::path fresh_root(const std::string& tag) { return dragsim_test::fresh_dir("sweep_" + tag); }
 
 // A manifest `name` in `root` over the demo scene in the small CI box (40 x 30, D = 6),
 // writing to `out`: `grid` holds the axes (phi, force, seed, friction lines), `set` any

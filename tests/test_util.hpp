@@ -1,6 +1,7 @@
 // Helpers shared by the test suites that drive the dragsim binary.
 #pragma once
 #include <sys/wait.h>
+#include <unistd.h>
 
 #include <cstdio>
 #include <cstdlib>
@@ -29,6 +30,15 @@ inline std::string output_of(const std::string& command, int* code = nullptr) {
   const int status = pclose(p);
   if (code) *code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
   return text;
+}
+
+// A fresh, empty scratch folder: TMP/dragsim_<name>_<pid> (any leftover removed first).
+inline std::filesystem::path fresh_dir(const std::string& name) {
+  const std::filesystem::path dir =
+      std::filesystem::temp_directory_path() / ("dragsim_" + name + "_" + std::to_string(getpid()));
+  std::filesystem::remove_all(dir);
+  std::filesystem::create_directories(dir);
+  return dir;
 }
 
 // A whole file, byte for byte ("" if it cannot be read).
