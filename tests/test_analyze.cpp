@@ -90,3 +90,24 @@ TEST_F(Analyze, RefusesAnEmptyRequestAndChainsBeforeAStep) {
     EXPECT_NE(out.find(why), std::string::npos) << args << ": " << out;
   }
 }
+
+// Bad input to the analyses is refused (exit 2) with its reason: a grid too large to hold,
+// before any replay (it ended in bad_alloc, exit 1), and an ensemble whose runs have other
+// tracers, when the second run begins (their rings and bins would be mixed).
+TEST_F(Analyze, RefusesAnImpossibleGridAndAMixedEnsemble) {
+  const std::string run = (root_ / "run").string();
+  int code = 0;
+  std::string out = dragsim_test::output_of(kBinary + " fields " + run + " --from 300 --to 400 --bin 0.001 --half-width 100",
+                                            &code);
+  EXPECT_EQ(code, 2) << out;
+  EXPECT_NE(out.find("bins a side; at most 4096"), std::string::npos) << out;
+  const std::string other = (root_ / "other_tracer").string();
+  ASSERT_EQ(sh(kBinary + " run " + kDemo + " --out " + other +
+               " --quiet --steps 500 --set box.lx=40 --set box.ly=30 --set tracer.diameter=4 --set tracer.force=1"),
+            0);
+  for (const char* command : {" fields ", " surface "}) {
+    out = dragsim_test::output_of(kBinary + command + run + " " + other + " --from 300 --to 400", &code);
+    EXPECT_EQ(code, 2) << command << out;
+    EXPECT_NE(out.find("has another tracer diameter"), std::string::npos) << command << out;
+  }
+}
