@@ -23,6 +23,18 @@ if(DRAGSIM_FUZZ)
   add_link_options(-fsanitize=address,undefined)
 endif()
 
+# The Python module (python/) links the static libraries into a shared object, so they are
+# position independent; without semantic interposition the compiler may still inline and call
+# directly, as in the executable (PIE already, Debian's default). Values never change.
+option(DRAGSIM_PYTHON "Build the Python module dragsim (pybind11) into BUILD/python" ON)
+if(DRAGSIM_FUZZ)
+  set(DRAGSIM_PYTHON OFF)
+endif()
+if(DRAGSIM_PYTHON)
+  set(CMAKE_POSITION_INDEPENDENT_CODE ON)
+  add_compile_options(-fno-semantic-interposition)
+endif()
+
 find_package(OpenMP REQUIRED COMPONENTS CXX)
 find_package(Eigen3 REQUIRED NO_MODULE)
 find_package(tomlplusplus REQUIRED)
@@ -70,6 +82,16 @@ list(FILTER TOOLS_SOURCES EXCLUDE REGEX "main\\.cpp$")
 add_library(dragsim_app STATIC ${TOOLS_SOURCES})
 target_link_libraries(dragsim_app PUBLIC Eigen3::Eigen dragsim_replay tomlplusplus::tomlplusplus
                       nlohmann_json::nlohmann_json)
+
+if(DRAGSIM_PYTHON)
+  # Debian's interpreter, which has numpy (a pyenv python3 on the PATH does not: PITFALLS.md).
+  if(NOT DEFINED Python_EXECUTABLE AND EXISTS /usr/bin/python3)
+    set(Python_EXECUTABLE /usr/bin/python3)
+  endif()
+  set(PYBIND11_FINDPYTHON ON)
+  find_package(pybind11 CONFIG REQUIRED)
+  add_subdirectory(python)
+endif()
 
 add_executable(dragsim tools/src/main.cpp)
 target_compile_definitions(dragsim PRIVATE DRAGSIM_VERSION="${PROJECT_VERSION}")

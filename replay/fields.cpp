@@ -142,6 +142,15 @@ FieldMaps FieldObserver::maps() const {
   return m;
 }
 
+std::vector<std::pair<const char*, const std::vector<double>*>> FieldMaps::named() const {
+  return {{"number_density", &number_density},   {"area_fraction", &area_fraction},
+          {"velocity_x", &velocity_x},           {"velocity_y", &velocity_y},
+          {"temperature", &temperature},         {"kinetic_pressure_xx", &kinetic_xx},
+          {"kinetic_pressure_yy", &kinetic_yy},  {"kinetic_pressure_xy", &kinetic_xy},
+          {"contact_pressure_xx", &contact_xx},  {"contact_pressure_xy", &contact_xy},
+          {"contact_pressure_yx", &contact_yx},  {"contact_pressure_yy", &contact_yy}};
+}
+
 void FieldObserver::write(const std::string& first_dir) const {
   if (samples_ == 0) throw InputError("fields: no sample in the window");
   const FieldMaps m = maps();
@@ -149,13 +158,7 @@ void FieldObserver::write(const std::string& first_dir) const {
   fs::create_directories(out_dir);
   const std::string stem = "fields_" + std::to_string(o_.from) + "_" + std::to_string(o_.to);
   const std::string h5 = (out_dir / (stem + ".h5")).string();
-  const std::vector<std::pair<const char*, const std::vector<double>*>> datasets = {
-      {"number_density", &m.number_density},   {"area_fraction", &m.area_fraction},
-      {"velocity_x", &m.velocity_x},           {"velocity_y", &m.velocity_y},
-      {"temperature", &m.temperature},         {"kinetic_pressure_xx", &m.kinetic_xx},
-      {"kinetic_pressure_yy", &m.kinetic_yy},  {"kinetic_pressure_xy", &m.kinetic_xy},
-      {"contact_pressure_xx", &m.contact_xx},  {"contact_pressure_xy", &m.contact_xy},
-      {"contact_pressure_yx", &m.contact_yx},  {"contact_pressure_yy", &m.contact_yy}};
+  const auto datasets = m.named();
   const hsize_t n = static_cast<hsize_t>(side_);
   write_file_atomically(h5, [&](const std::string& tmp) {
     H5OutputFile file(tmp, h5);

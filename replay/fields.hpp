@@ -2,6 +2,7 @@
 // fraction, velocity, granular temperature, and kinetic and contact stress on a square grid
 // around the tracer, averaged over the samples of a replayed window of one run or more.
 #pragma once
+#include <utility>
 #include <string>
 #include <vector>
 
@@ -25,6 +26,8 @@ struct FieldMaps {
   std::vector<double> number_density, area_fraction, velocity_x, velocity_y, temperature;
   std::vector<double> kinetic_xx, kinetic_yy, kinetic_xy;          // sum m (v-u)(v-u) / A
   std::vector<double> contact_xx, contact_xy, contact_yx, contact_yy;  // sum l (x) f / A
+  // Every map with its name in the HDF5 file (and in Python's dragsim.Fields), file order.
+  std::vector<std::pair<const char*, const std::vector<double>*>> named() const;
 };
 
 // Binning by body centre. Velocities are relative to the tracer (v - V_tracer), and

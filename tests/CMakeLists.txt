@@ -46,3 +46,12 @@ add_test(NAME InstallAndDebianPackageRunTheDemo
          COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/install/test_install.sh ${CMAKE_BINARY_DIR})
 # Serial: cpack builds the preinstall target in the live build tree.
 set_tests_properties(InstallAndDebianPackageRunTheDemo PROPERTIES TIMEOUT 300 RUN_SERIAL TRUE)
+
+# The Python module (python/) against the CLI it wraps, with Debian's interpreter.
+if(DRAGSIM_PYTHON)
+  add_test(NAME PythonModuleEqualsTheCli
+           COMMAND /usr/bin/python3 -m unittest -v test_module
+           WORKING_DIRECTORY ${CMAKE_CURRENT_SOURCE_DIR}/python)
+  set_tests_properties(PythonModuleEqualsTheCli PROPERTIES TIMEOUT 300 ENVIRONMENT
+    "PYTHONPATH=${CMAKE_BINARY_DIR}/python;DRAGSIM_BINARY=$<TARGET_FILE:dragsim>;DRAGSIM_SOURCE_DIR=${CMAKE_SOURCE_DIR};HDF5_PLUGIN_PATH=${DRAGSIM_HDF5_PLUGIN_DIR};OMP_WAIT_POLICY=PASSIVE")
+endif()
