@@ -285,5 +285,41 @@ class Module(unittest.TestCase):
         self.assertGreater(marks["end"] - marks["start"], 1000)
 
 
+class Examples(unittest.TestCase):
+    """tools/examples/ run on a small run (as CI runs them) and write their pictures."""
+
+    def test_examples_run_and_draw(self):
+        root = tempfile.mkdtemp(prefix="dragsim_examples_")
+        try:
+            d = os.path.join(root, "run")
+            run_cli(d, steps=4000)
+            env = dict(os.environ)
+            for script, args, expect in (
+                    ("force_chains.py", ["--step", "3000"], r"step 3000: (\d+) contacts"),
+                    ("contact_lifetimes.py", [], r"(\d+) complete lifetimes")):
+                png = os.path.join(root, script.replace(".py", ".png"))
+                p = subprocess.run(["/usr/bin/python3", os.path.join(SOURCE, "tools", "examples", script), d,
+                                    *args, "--out", png], capture_output=True, text=True, env=env)
+                self.assertEqual(p.returncode, 0, p.stderr)
+                m = re.search(expect, p.stdout)
+                self.assertIsNotNone(m, p.stdout)
+                self.assertGreater(int(m.group(1)), 0, p.stdout)
+                with open(png, "rb") as f:
+                    self.assertEqual(f.read(8), b"\x89PNG\r\n\x1a\n")
+            # The example's pairing agrees with the events themselves: every end closes a begin.
+            ev = dragsim.Run(d).events()
+            sys_path = os.path.join(SOURCE, "tools", "examples")
+            import importlib.util
+            spec = importlib.util.spec_from_file_location("contact_lifetimes", os.path.join(sys_path, "contact_lifetimes.py"))
+            mod = importlib.util.module_from_spec(spec)
+            spec.loader.exec_module(mod)
+            rows, still_open = mod.lifetimes(ev)
+            self.assertEqual(len(rows), len(ev.contact_end))
+            self.assertEqual(len(rows) + still_open, len(ev.contact_begin))
+            self.assertTrue(np.all(rows[:, 3] > rows[:, 2]))
+        finally:
+            shutil.rmtree(root)
+
+
 if __name__ == "__main__":
     unittest.main()
