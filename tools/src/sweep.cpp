@@ -26,6 +26,7 @@
 #include "checkpoint/scenario.hpp"
 #include "replay/subprocess.hpp"
 #include "tools/src/initial_state.hpp"
+#include "tools/src/process_pool.hpp"
 #include "tools/src/run_command.hpp"
 
 namespace dragsim {
@@ -115,40 +116,6 @@ std::string tag(double v) {
   s << v;
   return s.str();
 }
-
-// A bounded pool of child processes; jobs are command lines (argv) started in order.
-class Pool {
- public:
-  explicit Pool(int workers) : workers_(std::max(1, workers)) {}
-  void run(const std::vector<std::vector<std::string>>& jobs, const std::vector<std::string>& names) {
-    std::map<pid_t, std::string> running;
-    std::size_t next = 0;
-    while (next < jobs.size() || !running.empty()) {
-      while (next < jobs.size() && static_cast<int>(running.size()) < workers_) {
-        const pid_t pid = spawn_program(jobs[next]);
-        if (pid > 0)
-          running[pid] = names[next];
-        else
-          failures_.push_back(names[next] + ": could not start");
-        ++next;
-      }
-      int status = 0;
-      const pid_t done = waitpid(-1, &status, 0);
-      if (done < 0) break;
-      auto it = running.find(done);
-      if (it == running.end()) continue;
-      const int code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-      std::fprintf(stderr, "sweep: %s %s\n", it->second.c_str(), code == 0 ? "done" : "FAILED (see its log.txt)");
-      if (code != 0) failures_.push_back(it->second + ": exit " + std::to_string(code));
-      running.erase(it);
-    }
-  }
-  const std::vector<std::string>& failures() const { return failures_; }
-
- private:
-  int workers_;
-  std::vector<std::string> failures_;
-};
 
 }  // namespace
 
@@ -325,15 +292,17 @@ int sweep_command(const SweepOptions& o) {
     return 0;
   }
   Plan p = plan(m, self, true);
-  Pool packings(o.workers);
+  ProcessPool packings(o.workers, "sweep");
   packings.run(p.packing_jobs, p.packing_names);
   if (!packings.failures().empty()) {
     for (const std::string& f : packings.failures()) std::fprintf(stderr, "sweep: packing failed: %s\n", f.c_str());
     throw RunFailure("sweep: " + std::to_string(packings.failures().size()) + " packing(s) failed");
   }
-  Pool runs(o.workers);
+  ProcessPool runs(o.workers, "sweep");
   runs.run(p.point_jobs, p.point_names);
   return write_table(m, p.points, runs.failures().size());
 }
+
+std::string sweep_output_dir(const std::string& manifest) { return read_manifest(manifest).out.string(); }
 
 }  // namespace dragsim

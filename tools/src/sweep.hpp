@@ -28,4 +28,7 @@ struct SweepOptions {
 
 int sweep_command(const SweepOptions& options);
 
+// The manifest's output folder (sweep.out, relative to the manifest), checked as a sweep checks it.
+std::string sweep_output_dir(const std::string& manifest);
+
 }  // namespace dragsim
