@@ -36,7 +36,9 @@ if rows:
     if summaries and "perfect_fluid" in summaries[0]:
         k = summaries[0]["perfect_fluid"]["F_over_phi_per_V2"]
         ax.plot(x, k * x, "k:", label=f"perfect fluid, effective e: {k:.1f} V^2")
-ax.set(xlabel="V*^2", ylabel="F*/phi", title="drag law, mu = 0 (Fig. 4)")
+seeds = sorted({int(r["seed"]) for r in rows})
+ax.set(xlabel="V*^2", ylabel="F*/phi", title=f"drag law, mu = 0 (Fig. 4), seeds {', '.join(map(str, seeds))}, "
+       "V from each run's steady window")
 ax.legend(fontsize=8)
 f.tight_layout()
 f.savefig(os.path.join(fig, "fig4_drag_law.png"), dpi=110)
@@ -46,15 +48,21 @@ rows = table("yield")
 fitfile = os.path.join(fig, "yield_fit.json")
 fits = json.load(open(fitfile)) if os.path.exists(fitfile) else {}
 f, ax = plt.subplots(1, 2, figsize=(12, 4.5))
-for phi in sorted({r["phi"] for r in rows}):
+colour = {}  # each density's points and fit line in one colour
+for k, phi in enumerate(sorted({r["phi"] for r in rows}, key=float)):
+    colour[float(phi)] = f"C{k}"
     sel = [r for r in rows if r["phi"] == phi and r["V_mean"] not in ("", "nan")]
     v = np.array([float(r["V_mean"]) for r in sel])
-    ax[0].plot(v ** 2, [float(r["force"]) for r in sel], "o", label=f"phi = {float(phi):.3f}")
+    ax[0].plot(v ** 2, [float(r["force"]) for r in sel], "o", color=colour[float(phi)], label=f"phi = {float(phi):.3f}")
 for d in fits.get("densities", []):
     if d.get("ok") and d.get("alpha") is not None:
         x = np.linspace(0, 0.09, 20)
-        ax[0].plot(x, d["F0"] + d["alpha"] * x, "-", lw=0.8)
-ax[0].set(xlabel="V*^2", ylabel="F_ex*", title="F = F0 + alpha V^2 (mu = 1e-3)")
+        near = min(colour, key=lambda p: abs(p - d["phi"])) if colour else None  # the sweep's nominal phi
+        ax[0].plot(x, d["F0"] + d["alpha"] * x, "-", lw=0.8, color=colour.get(near, "k"))
+seeds = sorted({int(r["seed"]) for r in rows})
+steps = sorted({int(r["steps"]) for r in rows})
+ax[0].set(xlabel="V*^2", ylabel="F_ex*", title=f"F = F0 + alpha V^2 (mu = 1e-3), seeds {', '.join(map(str, seeds))}, "
+          f"{'/'.join(map(str, steps))} steps,\nV from each run's steady window")
 ax[0].legend(fontsize=8)
 crit = fits.get("critical")
 if isinstance(crit, dict):

@@ -2,12 +2,15 @@
 """Density map with streamlines of the measured flow in the tracer's frame, beside the
 perfect-fluid streamlines psi = V (r - a^2/r) sin(theta). Usage: FIELDS.h5 FIELDS.json OUT.png"""
 import json
+import os
 import sys
 import h5py
 import numpy as np
 import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from sweep_results import runs_label
 
 h5, meta, png = sys.argv[1:4]
 info = json.load(open(meta))
@@ -31,6 +34,7 @@ psi[R < a] = np.nan
 ax.contour(X, Y, psi, levels=15, colors="red", linewidths=0.6)
 ax.add_patch(plt.Circle((0, 0), a, color="grey"))
 ax.set(aspect="equal", xlabel="x - X (d)", ylabel="y - Y (d)",
-       title=f"steps {info['window'][0]}..{info['window'][1]}: measured flow (white), potential flow (red)")
+       title=f"{runs_label(info['runs'])}, steps {info['window'][0]}..{info['window'][1]} every {info['every']}\n"
+             "measured flow (white), potential flow (red)")
 fig.tight_layout()
 fig.savefig(png, dpi=110)

@@ -4,11 +4,14 @@ p(theta) beside the perfect-fluid pressure p_inf + (rho/2) V^2 (1 - 4 sin^2 thet
 p_inf = (1 + e) rho V^2, no free parameter: the run's e and the paper's 0.92.
 Usage: SURFACE.csv SURFACE.json OUT.png"""
 import json
+import os
 import sys
 import numpy as np
 import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from sweep_results import runs_label
 
 d = np.genfromtxt(sys.argv[1], delimiter=",", names=True)
 info = json.load(open(sys.argv[2]))
@@ -33,5 +36,7 @@ ax[1].set(xlabel="theta (deg, from the rear)", ylabel="force per unit length",
           title=f"surface pressure: drag from p {drag['from_normal_pressure']:.3g}, "
                 f"measured {drag['measured_contact_force']:.3g}")
 ax[1].legend()
+fig.suptitle(f"{runs_label(info['runs'])}, steps {info['window'][0]}..{info['window'][1]} "
+             f"({info['samples']} samples)")
 fig.tight_layout()
 fig.savefig(sys.argv[3], dpi=110)

@@ -21,3 +21,9 @@ def surface_angles(fig):
             points.append((s["tracer_speed_mean"], s["theta0_deg"], s.get("theta0_stderr_deg") or 0.0,
                            "mu0.2" in os.path.basename(path)))
     return points
+
+
+def runs_label(runs):
+    """The runs of a figure by name (their folders' names, never a machine path)."""
+    names = [os.path.basename(os.path.normpath(r)) for r in runs]
+    return names[0] if len(names) == 1 else f"{len(names)} runs ({names[0]}, ...)"
