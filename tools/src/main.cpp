@@ -20,6 +20,7 @@
 #include "replay/fields.hpp"
 #include "replay/inspect.hpp"
 #include "replay/installation.hpp"
+#include "replay/movie.hpp"
 #include "replay/replay.hpp"
 #include "replay/surface.hpp"
 #include "replay/surface_profile.hpp"
@@ -163,6 +164,18 @@ int main(int argc, char** argv) {
   chains_cmd->add_option("--step", chains_step, "the step")->required()->check(at_least(0));
   chains_cmd->add_option("--threads", tool_threads, "threads")->check(at_least(1));
 
+  dragsim::MovieOptions movie;
+  CLI::App* movie_cmd = app.add_subcommand("movie", "a video (MP4) of a replayed window: grains by speed, or force chains");
+  movie_cmd->add_option("dir", movie.dir, "run directory")->required();
+  movie_cmd->add_option("--from", movie.from, "the first frame's step")->required()->check(at_least(0));
+  movie_cmd->add_option("--to", movie.to, "the last step of the window")->required()->check(at_least(0));
+  movie_cmd->add_option("--every", movie.every, "steps between frames (default 100)")->check(at_least(1));
+  movie_cmd->add_option("--out", movie.out, "output .mp4 (default DIR/movie/movie_FROM_TO.mp4)");
+  movie_cmd->add_option("--color", movie.color, "speed (|v - V_tracer|, default) or force (force chains)");
+  movie_cmd->add_option("--size", movie.size, "WIDTHxHEIGHT in pixels, both even (default 1920x960)");
+  movie_cmd->add_option("--fps", movie.fps, "frames per second of the video (default 30)");
+  movie_cmd->add_option("--threads", tool_threads, "threads")->check(at_least(1));
+
   std::vector<std::string> fields_dirs;
   dragsim::FieldOptions fields;
   CLI::App* fields_cmd = app.add_subcommand("fields", "fields in the tracer frame over a window, by replay");
@@ -245,6 +258,10 @@ int main(int argc, char** argv) {
     if (*export_cmd) return dragsim::export_command(export_source, export_step, export_out, export_format);
     if (*chains_cmd) return dragsim::chains_command(chains_dir, chains_step, tool_threads);
     if (*fields_cmd) return dragsim::fields_command(fields_dirs, fields);
+    if (*movie_cmd) {
+      movie.threads = tool_threads;
+      return dragsim::movie_command(movie);
+    }
     if (*surface_cmd) {
       if (!surface_profile.empty()) {
         if (!surface_dirs.empty() || surface_window.from->count() || surface_window.to->count())
