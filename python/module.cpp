@@ -3,14 +3,17 @@
 // shapes what these return into numpy structured arrays and small objects.
 //
 // Every call that reads files, replays or runs releases the GIL while C++ works, and builds
-// its Python objects only after taking it back. C++ errors become the module's exceptions
-// with the C++ message (see the translator at the end).
+// its Python objects only after taking it back. The C++ work of all calls is serialised by one
+// lock, taken after the GIL is released (never the other way round, so no deadlock): Debian's
+// libhdf5 is the serial build, not thread-safe. Other Python threads run meanwhile. C++ errors
+// become the module's exceptions with the C++ message (see the translator at the end).
 #include <pybind11/numpy.h>
 #include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
 
 #include <cstring>
 #include <filesystem>
+#include <mutex>
 #include <string>
 #include <vector>
 
@@ -36,6 +39,15 @@ namespace fs = std::filesystem;
 using namespace dragsim;
 
 namespace {
+
+// Held by the C++ work of every call (with the GIL released): see the top of the file.
+std::mutex cpp_work;
+
+// Releases the GIL, then takes the work lock, for the lifetime of the object.
+struct CppWork {
+  py::gil_scoped_release release;
+  std::lock_guard<std::mutex> lock{cpp_work};
+};
 
 template <typename T>
 py::array_t<T> to_numpy(const std::vector<T>& v) {
@@ -67,7 +79,7 @@ py::object toml_to_python(const toml::node& node) {
 py::object scenario_of(const std::string& dir) {
   std::string toml_text;
   {
-    py::gil_scoped_release release;
+    CppWork work;
     const RunDirectory run(dir);
     if (!fs::exists(run.scenario())) throw InputError(run.scenario().string() + " does not exist (not a run directory?)");
     toml_text = Scenario::from_file(run.scenario().string()).to_toml();
@@ -93,7 +105,7 @@ long target_step(const std::string& dir) {
 py::dict tracer_columns(const std::string& dir) {
   std::vector<TracerRow> rows;
   {
-    py::gil_scoped_release release;
+    CppWork work;
     const RunDirectory run(dir);
     if (!fs::exists(run.tracer_csv())) throw InputError(run.tracer_csv().string() + " does not exist");
     rows = read_tracer_log(run.tracer_csv());
@@ -166,7 +178,7 @@ py::dict state_at(const std::string& dir, long step, int threads) {
   std::optional<ReplayedState> r;
   bool with_forces = true;
   {
-    py::gil_scoped_release release;
+    CppWork work;
     const RunDirectory run(dir);
     bool earlier = false;
     for (const auto& [s, path] : run.list_checkpoints()) earlier = earlier || s < step;
@@ -189,7 +201,7 @@ py::dict events_of(const std::string& path, const std::string& kind, long start,
   std::vector<double> c_fn, c_ft;
   StreamContents s;
   {
-    py::gil_scoped_release release;
+    CppWork work;
     s = scan_event_stream(path, [&](Event&& e) {
       std::visit(
           [&](auto& ev) {
@@ -250,7 +262,7 @@ py::dict chains_at(const std::string& dir, long step, int threads) {
   std::optional<ReplayedState> r;
   ChainStatistics stats;
   {
-    py::gil_scoped_release release;
+    CppWork work;
     r.emplace(replay_to(dir, step, threads, true));
     std::vector<ChainContact> chain;
     r->sim.force_chain(chain);
@@ -274,7 +286,7 @@ py::dict fields_over(const std::vector<std::string>& dirs, long from, long to, l
                      double half_width, int threads) {
   FieldMaps m;
   {
-    py::gil_scoped_release release;
+    CppWork work;
     FieldOptions o;
     o.from = from, o.to = to, o.every = every, o.bin = bin, o.half_width = half_width, o.threads = threads;
     FieldObserver observer(o);
@@ -298,7 +310,7 @@ py::dict fields_over(const std::vector<std::string>& dirs, long from, long to, l
 // `dragsim run SCENARIO --out OUT [--steps N] [--threads T] [--set k=v ...] [--initial F]`.
 int start_run(const std::string& scenario, const std::string& out, long steps, int threads,
               const std::vector<std::string>& overrides, const std::string& initial, bool force, bool quiet) {
-  py::gil_scoped_release release;
+  CppWork work;
   RunOptions o;
   o.scenario_path = find_scenario(scenario);
   o.out_dir = out;

@@ -73,7 +73,9 @@ TEST_F(Yield, BisectionBracketsTheKnownPlateThreshold) {
     const double f = p.at("force");
     EXPECT_EQ(p.at("class"), f < kF0 ? "stuck" : "flowing") << "F = " << f;
     // Held: exactly 0, except where the body stopped inside the window of an extended probe.
-    if (f < kF0 && p.at("tau").get<double>() == 40.0) EXPECT_EQ(p.at("window_speed").get<double>(), 0.0) << "F = " << f;
+    if (f < kF0 && p.at("tau").get<double>() == 40.0) {
+      EXPECT_EQ(p.at("window_speed").get<double>(), 0.0) << "F = " << f;
+    }
     EXPECT_FALSE(p.at("undecided").get<bool>());
     if (p.at("tau").get<double>() > 40.0) ++extended;
     EXPECT_TRUE(fs::exists(fs::path(p.at("dir").get<std::string>()) / "summary.json"));  // an ordinary run

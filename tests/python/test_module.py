@@ -284,6 +284,20 @@ class Module(unittest.TestCase):
         t.join()
         self.assertGreater(marks["end"] - marks["start"], 1000)
 
+    def test_calls_from_several_threads_take_turns_and_agree(self):
+        # libhdf5 is not thread-safe: the module serialises its C++ work. Four threads at
+        # once must give what one thread gives, and the engine's thread count changes no bit.
+        steps = (333, 749, 512, 900)
+        alone = {k: self.r.state(k).digest for k in steps}
+        got = {}
+        threads = [threading.Thread(target=lambda k=k: got.__setitem__(k, self.r.state(k, threads=2).digest))
+                   for k in steps]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join()
+        self.assertEqual(got, alone)
+
 
 class Examples(unittest.TestCase):
     """tools/examples/ run on a small run (as CI runs them) and write their pictures."""
