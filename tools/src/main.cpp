@@ -28,6 +28,7 @@
 #include "tools/src/export.hpp"
 #include "tools/src/run_command.hpp"
 #include "tools/src/sweep.hpp"
+#include "tools/src/yield_probe.hpp"
 
 namespace {
 
@@ -234,6 +235,25 @@ int main(int argc, char** argv) {
 
   std::string resolve_path;
   std::vector<std::string> resolve_sets;
+  dragsim::YieldOptions yield;
+  CLI::App* yield_cmd =
+      app.add_subcommand("yield", "measure the yield force F0 per density directly, by bisection over branched probes");
+  yield_cmd->add_option("sources", yield.sources, "sweep manifests or folders of finished runs")->required();
+  yield_cmd->add_option("--out", yield.out, "folder of the probes and yield.{json,csv} (default SOURCE/yield_probes)");
+  yield_cmd->add_option("--tolerance", yield.tolerance, "stop when [stuck, flowing] is this narrow (default 0.01)");
+  yield_cmd->add_option("--probe-tau", yield.probe_tau, "length of each probe, tau (default 100)");
+  yield_cmd->add_option("--window-tau", yield.window_tau, "classify on the probe's last this-many tau (default 20)");
+  yield_cmd->add_option("--stuck-speed", yield.stuck_speed,
+                        "stuck: mean tracer speed over the window below this, d/tau (default 0.005)");
+  yield_cmd->add_option("--decel", yield.decel,
+                        "still decelerating: the window this fraction slower than the one before (default 0.2)");
+  yield_cmd->add_option("--max-extensions", yield.max_extensions,
+                        "run a decelerating probe on by --probe-tau at most this often (default 3)")
+      ->check(at_least(0));
+  yield_cmd->add_option("--workers", yield.workers, "probes at once (default 2)")->check(at_least(1));
+  yield_cmd->add_option("--v-low", yield.v_low, "extrapolation: lower end of the V window (default 0.1)");
+  yield_cmd->add_option("--v-high", yield.v_high, "extrapolation: upper end of the V window (default 0.3)");
+
   CLI::App* resolve_cmd = app.add_subcommand("resolve", "print a scenario with every key resolved");
   resolve_cmd->add_option("scenario", resolve_path, "scenario TOML file; omit for the defaults");
   resolve_cmd->add_option("--set", resolve_sets, "override a key: section.key=value (repeatable)");
@@ -274,6 +294,7 @@ int main(int argc, char** argv) {
     }
     if (*analyze_cmd) return dragsim::analyze_command(analyze_dirs, analyze);
     if (*fit_cmd) return dragsim::fit_command(fit_dirs, fit_out, fit_low, fit_high);
+    if (*yield_cmd) return dragsim::yield_command(yield);
     if (*sweep_cmd) return dragsim::sweep_command(sweep);
     if (*collect_cmd) return dragsim::sweep_command(collect);
     if (*resolve_cmd) {
