@@ -15,8 +15,10 @@
 #include "checkpoint/checkpoint.hpp"
 #include "checkpoint/errors.hpp"
 #include "checkpoint/restore.hpp"
+#include "checkpoint/run_directory.hpp"
 #include "engine/simulation.hpp"
 #include "replay/replay.hpp"
+#include "tools/src/trajectory_export.hpp"
 
 namespace dragsim {
 namespace fs = std::filesystem;
@@ -115,17 +117,63 @@ void write_vtk(const Simulation& sim, const std::string& path, const std::string
   check_written(out, path);
 }
 
+std::string format_of_extension(const std::string& out) {
+  const std::string ext = fs::path(out).extension().string();
+  if (ext == ".data" || ext == ".lmp") return "lammps";
+  for (const char* f : {"csv", "vtk", "gsd", "h5md", "pvd"})
+    if (ext == std::string(".") + f) return f;
+  return "";
+}
+
+bool is_trajectory_format(const std::string& format) { return format == "gsd" || format == "h5md" || format == "pvd"; }
+
+// A window of a run directory as a trajectory: every refusal before the replay starts.
+int export_window(const std::string& source, long step, const std::string& out, const std::string& format,
+                  const ExportWindow& window) {
+  if (!is_trajectory_format(format))
+    throw InputError("--from/--to/--every export a trajectory: write it as .gsd, .h5md or .pvd, not " + out);
+  if (step >= 0) throw InputError("give --step for one state or --from/--to for a trajectory, not both");
+  if (window.from < 0 || window.to < 0) throw InputError("a trajectory needs both --from and --to");
+  if (!fs::is_directory(source)) {
+    if (fs::exists(source))
+      throw InputError(source + " is a file (a checkpoint holds one state): give the run directory to export a "
+                       "window of steps");
+    throw InputError("run directory " + source + " does not exist");
+  }
+  const SampleSteps steps{window.from, window.to, window.every < 0 ? 100 : window.every};
+  if (steps.from < 1)
+    throw InputError("the window must start at step 1 or later (--from " + std::to_string(steps.from) +
+                     "): a state needs the forces of a replayed step, and step 0 has none");
+  if (steps.to < steps.from)
+    throw InputError("the window is empty: --to " + std::to_string(steps.to) + " is before --from " +
+                     std::to_string(steps.from));
+  const RunDirectory run(source);
+  if (!fs::exists(run.record())) throw InputError(source + " is not a run directory (no run.json)");
+  const long last = run.read_record().target_step;
+  if (steps.to > last)
+    throw InputError("the window ends at step " + std::to_string(steps.to) + ", beyond the run's last step " +
+                     std::to_string(last) + " (" + run.record().string() + ")");
+  const TrajectoryFormat f =
+      format == "gsd" ? TrajectoryFormat::gsd : format == "h5md" ? TrajectoryFormat::h5md : TrajectoryFormat::pvd;
+  export_trajectory(source, steps, out, f);
+  return 0;
+}
+
 }  // namespace
 
-int export_command(const std::string& source, long step, const std::string& out, std::string format) {
+int export_command(const std::string& source, long step, const std::string& out, std::string format,
+                   const ExportWindow& window) {
   if (format.empty()) {
-    const std::string ext = fs::path(out).extension().string();
-    format = ext == ".data" || ext == ".lmp" ? "lammps" : ext == ".csv" ? "csv" : ext == ".vtk" ? "vtk" : "";
+    format = format_of_extension(out);
     if (format.empty())
-      throw InputError("cannot tell the format of " + out + " from its extension: use .data, .csv or .vtk, or --format");
+      throw InputError("cannot tell the format of " + out + " from its extension: use .data, .csv or .vtk for a "
+                       "state, .gsd, .h5md or .pvd for a trajectory (--from/--to), or --format");
   }
-  if (format != "lammps" && format != "csv" && format != "vtk")
-    throw InputError("--format " + format + " is not one of lammps, csv, vtk");
+  if (format != "lammps" && format != "csv" && format != "vtk" && !is_trajectory_format(format))
+    throw InputError("--format " + format + " is not one of lammps, csv, vtk (a state) or gsd, h5md, pvd (a trajectory)");
+  if (window.given()) return export_window(source, step, out, format, window);
+  if (is_trajectory_format(format))
+    throw InputError(out + " is a trajectory format: give the run directory with --from and --to (and --every)");
   const fs::path parent = fs::path(out).has_parent_path() ? fs::path(out).parent_path() : fs::path(".");
   if (!fs::is_directory(parent)) throw InputError("cannot write " + out + ": " + parent.string() + " is not a directory");
   LoadedState s = load_state(source, step, 1);

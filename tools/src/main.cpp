@@ -152,11 +152,18 @@ int main(int argc, char** argv) {
 
   std::string export_source, export_out, export_format;
   long export_step = -1;
-  CLI::App* export_cmd = app.add_subcommand("export", "write a state as a LAMMPS data file, CSV or VTK");
-  export_cmd->add_option("source", export_source, "a checkpoint file, or a run directory with --step")->required();
+  dragsim::ExportWindow export_window;
+  CLI::App* export_cmd = app.add_subcommand(
+      "export", "write a state as a LAMMPS data file, CSV or VTK, or a window of a run as a GSD, H5MD or ParaView trajectory");
+  export_cmd->add_option("source", export_source, "a checkpoint file, or a run directory with --step or --from/--to")
+      ->required();
   export_cmd->add_option("--step", export_step, "replay the run directory to this step")->check(at_least(0));
-  export_cmd->add_option("--out", export_out, "output file (.data, .csv or .vtk)")->required();
-  export_cmd->add_option("--format", export_format, "lammps, csv or vtk (default: from the extension)");
+  export_cmd->add_option("--from", export_window.from, "first step of a trajectory (one replay pass)")->check(at_least(0));
+  export_cmd->add_option("--to", export_window.to, "last step of the trajectory")->check(at_least(0));
+  export_cmd->add_option("--every", export_window.every, "steps between its frames (default 100)")->check(at_least(1));
+  export_cmd->add_option("--out", export_out, "output file (.data, .csv or .vtk; .gsd, .h5md or .pvd)")->required();
+  export_cmd->add_option("--format", export_format,
+                         "lammps, csv or vtk; gsd, h5md or pvd (default: from the extension)");
 
   std::string chains_dir;
   long chains_step = 0;
@@ -275,7 +282,8 @@ int main(int argc, char** argv) {
     if (*replay_cmd) return dragsim::replay_command(replay_dir, replay_step, replay_out, tool_threads);
     if (*audit_cmd) return dragsim::audit_command(audit_dir, tool_threads);
     if (*inspect_cmd) return dragsim::inspect_command(inspect_path);
-    if (*export_cmd) return dragsim::export_command(export_source, export_step, export_out, export_format);
+    if (*export_cmd)
+      return dragsim::export_command(export_source, export_step, export_out, export_format, export_window);
     if (*chains_cmd) return dragsim::chains_command(chains_dir, chains_step, tool_threads);
     if (*fields_cmd) return dragsim::fields_command(fields_dirs, fields);
     if (*movie_cmd) {
