@@ -87,6 +87,14 @@ TEST(Sweep, MoreStepsExtendFinishedPointsBitwise) {
   ASSERT_EQ(sh(bin + " sweep " + manifest("grow.toml", "grow", 1000) + " --workers 2"), 0);
   const std::string short_table = slurp(root / "grow/results.csv");
   EXPECT_NE(short_table.find(",1000,"), std::string::npos);
+  // Collected before they are extended, the 1000-step points are not results of a 2000-step
+  // sweep (as a run stopped by a signal, whose summary is at the step it reached, is not).
+  int code = 0;
+  const std::string collected = output_of(bin + " collect " + manifest("grow.toml", "grow", 2000), &code);
+  EXPECT_EQ(code, 1) << collected;
+  EXPECT_NE(collected.find("2 missing (2 stopped before their last step)"), std::string::npos) << collected;
+  const std::string header_only = slurp(root / "grow/results.csv");
+  EXPECT_EQ(std::count(header_only.begin(), header_only.end(), '\n'), 1);
   ASSERT_EQ(sh(bin + " sweep " + manifest("grow.toml", "grow", 2000) + " --workers 2"), 0);
   const std::string longer = slurp(root / "grow/results.csv");
   std::string direct = slurp(root / "long/results.csv");

@@ -29,11 +29,16 @@ def run_tau(name):
     steps = sorted({int(r["steps"]) for r in table(name)})
     return ", ".join(f"{s * 0.002:.0f} tau ({s:,} steps)" for s in steps) or "no runs"
 
+def seed_text(name):
+    seeds = sorted({int(r["seed"]) for r in table(name)})
+    return f"seed{'s' if len(seeds) > 1 else ''} {', '.join(map(str, seeds))}" if seeds else "no runs"
+
 lines = ["# The paper, reproduced (reduced set)", "",
          "Made by `tools/reproduce.sh` (then `tools/make_reproduction.py`): the full 210 x 105 box with",
-         "walls, MODEL.md's defaults (eta_n = 0.75, zeta = 447, dt = 0.002), **one seed**; runs of",
-         f"{run_tau('drag_mu0')} at mu = 0 and {run_tau('yield')} near jamming. Error bars are",
-         "block errors of one run, or bootstraps over time blocks; the paper averaged 10 seeds.",
+         "walls, MODEL.md's defaults (eta_n = 0.75, zeta = 447, dt = 0.002); runs of",
+         f"{run_tau('drag_mu0')} at mu = 0 ({seed_text('drag_mu0')}) and {run_tau('yield')} near jamming",
+         f"({seed_text('yield')}). Error bars are block errors of one run, bootstraps over time blocks, or",
+         "bootstraps over the runs of a density; the paper averaged 10 seeds.",
          "Figures are in `docs/reproduction/`. The tables are written by the script; the discussion",
          "after them is `docs/reproduction/discussion.md`, written by hand from these numbers.", ""]
 
@@ -97,6 +102,64 @@ if os.path.exists(fitp):
     else:
         lines += [f"Joint fit: {c}", ""]
 yrows = table("yield")
+seeds = sorted({int(r["seed"]) for r in yrows})
+if seeds:
+    lines += [f"Seeds: {', '.join(map(str, seeds))}; errors are bootstraps over the runs of each density "
+              "(200 resamples of its (force, seed) runs).", ""]
+
+
+def plate_capacity(name, d):
+    """mu g sum m of a run's bed (grains and tracer), from its resolved scenario and summary:
+    N/2 small and N/2 large grains (MODEL.md), masses (d_i/d)^2, the tracer's (D/d)^2 unless set."""
+    import tomllib
+    sc = tomllib.load(open(os.path.join(runs, name, d, "scenario.toml"), "rb"))
+    s = summary(name, d)
+    g = sc["grains"]
+    tracer = sc["tracer"]["mass"] or sc["tracer"]["diameter"] ** 2
+    total = s["grains"] / 2 * (g["small_diameter"] ** 2 + g["large_diameter"] ** 2) + tracer
+    return sc["plate"]["mu"] * sc["plate"]["g"] * total
+
+
+# Where the yield force lives: at each density's lowest force, how the bed's x-force splits.
+lowest = {}
+for r in yrows:
+    if summary("yield", r["dir"]) and (r["phi"] not in lowest or float(r["force"]) < lowest[r["phi"]]):
+        lowest[r["phi"]] = float(r["force"])
+if lowest:
+    lines += ["### Where the yield force lives: the bed's x-forces at the lowest force", "",
+              "Time means over each run's steady window, averaged over its seeds (summary.json's "
+              "momentum_balance): F_ex on the tracer, the plate's friction and the walls' tangential forces "
+              "on the whole bed, and what is left (the bed's acceleration). The plate can give at most "
+              "mu g sum m.", "",
+              "| phi | F_ex | seeds | plate | walls | residual | plate capacity mu g sum m |", "|---|---|---|---|---|---|---|"]
+    for phi in sorted(lowest, key=float):
+        sel = [r for r in yrows if r["phi"] == phi and float(r["force"]) == lowest[phi] and summary("yield", r["dir"])]
+        mb = [summary("yield", r["dir"])["momentum_balance"] for r in sel]
+        mean = lambda key: np.mean([m[key] for m in mb])
+        lines.append(f"| {float(phi):.3f} | {lowest[phi]:g} | {len(sel)} | {mean('plate_friction_x'):.4f} | "
+                     f"{mean('wall_tangential_x'):.4f} | {mean('residual_x'):.4f} | "
+                     f"{plate_capacity('yield', sel[0]['dir']):.4f} |")
+    lines.append("")
+
+# The yield force measured directly (dragsim yield), beside the extrapolation.
+yp = os.path.join(runs, "yield_probes", "yield.json")
+if os.path.exists(yp):
+    y = json.load(open(yp))
+    extrapolated = {round(d["phi"], 4): d for d in (json.load(open(fitp))["densities"] if os.path.exists(fitp) else [])}
+    lines += ["### The yield force measured directly", "",
+              f"`dragsim yield`: each density's flowing run at its lowest force (seed {seeds[0] if seeds else 1}) "
+              f"branched at lower forces, bisected to {y['options']['tolerance']:g}; stuck means {y['stuck_means']}.", "",
+              "| phi | F0 direct | bracket [stuck, flowing] | probes | F0 extrapolated (V(F) to V = 0) |",
+              "|---|---|---|---|---|"]
+    for d in y["densities"]:
+        e = extrapolated.get(round(d["phi"], 4))
+        ext = f"{e['F0']:.3f} +- {e['F0_err'] or float('nan'):.3f}" if e and e.get("ok") and e["F0"] is not None else "n/a"
+        if "F0_direct" in d:
+            lines.append(f"| {d['phi']:.4f} | {d['F0_direct']:.4f} | [{d['bracket'][0]:.4f}, {d['bracket'][1]:.4f}] | "
+                         f"{len(d['probes'])} | {ext} |")
+        else:
+            lines.append(f"| {d['phi']:.4f} | {d['problem']} | | | {ext} |")
+    lines.append("")
 motion = {}
 for r in yrows:
     s = summary("yield", r["dir"])

@@ -211,7 +211,7 @@ int write_table(const Manifest& m, const std::vector<Point>& points, std::size_t
   const char* drive = m.by_velocity ? "velocity" : "force";
   csv << std::setprecision(17) << "phi," << drive << ",friction,seed,V_mean,V_stderr,V_rel_mean,F_drag_mean,"
       << (m.by_velocity ? "F_drag_stderr," : "") << "steps,state_digest,dir\n";
-  long missing = 0;
+  long missing = 0, stopped = 0;
   for (const Point& p : points) {
     std::ifstream in(p.dir / "summary.json");
     if (!in) {
@@ -219,6 +219,11 @@ int write_table(const Manifest& m, const std::vector<Point>& points, std::size_t
       continue;
     }
     const nlohmann::json s = nlohmann::json::parse(in);
+    // A run stopped by a signal writes its summary at the step it reached: not a result yet.
+    if (s.at("steps").get<long>() < m.steps) {
+      ++missing, ++stopped;
+      continue;
+    }
     const auto& t = s.at("tracer");
     auto num = [](const nlohmann::json& v) { return v.is_number() ? v.get<double>() : NAN; };
     csv << p.phi << "," << p.drive << "," << (std::isnan(p.friction) ? std::string("") : tag(p.friction)) << ","
@@ -237,7 +242,8 @@ int write_table(const Manifest& m, const std::vector<Point>& points, std::size_t
   }
   write_file_atomically(m.out / "results.csv", csv.str());
   write_file_atomically(m.out / "results.json", rows.dump(2) + "\n");
-  std::printf("sweep: %zu points, %ld missing, %zu failed; table in %s/results.{csv,json}\n", points.size(), missing,
+  std::printf("sweep: %zu points, %ld missing (%ld stopped before their last step), %zu failed; table in "
+              "%s/results.{csv,json}\n", points.size(), missing, stopped,
               failed, m.out.c_str());
   return failed == 0 && missing == 0 ? 0 : 1;
 }
