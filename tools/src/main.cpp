@@ -16,6 +16,7 @@
 #include "replay/analyze.hpp"
 #include "replay/audit.hpp"
 #include "replay/chains.hpp"
+#include "replay/contact_table.hpp"
 #include "replay/event_stream.hpp"
 #include "replay/fields.hpp"
 #include "replay/inspect.hpp"
@@ -172,6 +173,19 @@ int main(int argc, char** argv) {
   chains_cmd->add_option("--step", chains_step, "the step")->required()->check(at_least(0));
   chains_cmd->add_option("--threads", tool_threads, "threads")->check(at_least(1));
 
+  dragsim::EventsOptions events;
+  bool events_no_positions = false;
+  CLI::App* events_cmd =
+      app.add_subcommand("events", "the contact-lifetime table of a run's event stream, by pair type and around the tracer");
+  events_cmd->add_option("dir", events.dir, "run directory")->required();
+  events_cmd->add_option("--from", events.from, "first step of the window (default: the stream's first)")->check(at_least(0));
+  events_cmd->add_option("--to", events.to, "last step of the window (default: the stream's last)")->check(at_least(0));
+  events_cmd->add_option("--out", events.out, "output FILE.h5 or FILE.csv (contacts.json beside it)")->required();
+  events_cmd->add_flag("--no-positions", events_no_positions, "stream only, no replay: the position columns are NaN");
+  events_cmd->add_option("--front-distance", events.front_gap,
+                         "'in front of the tracer': contact point within this of its surface, in d (default 1.5)");
+  events_cmd->add_option("--threads", tool_threads, "threads")->check(at_least(1));
+
   dragsim::MovieOptions movie;
   CLI::App* movie_cmd = app.add_subcommand("movie", "a video (MP4) of a replayed window: grains by speed, or force chains");
   movie_cmd->add_option("dir", movie.dir, "run directory")->required();
@@ -285,6 +299,11 @@ int main(int argc, char** argv) {
     if (*export_cmd)
       return dragsim::export_command(export_source, export_step, export_out, export_format, export_window);
     if (*chains_cmd) return dragsim::chains_command(chains_dir, chains_step, tool_threads);
+    if (*events_cmd) {
+      events.positions = !events_no_positions;
+      events.threads = tool_threads;
+      return dragsim::events_command(events);
+    }
     if (*fields_cmd) return dragsim::fields_command(fields_dirs, fields);
     if (*movie_cmd) {
       movie.threads = tool_threads;
