@@ -58,6 +58,16 @@ std::string number(double v) {
   return s.str();
 }
 
+// A run that reached its last step (a run stopped by a signal has a summary at the step it reached).
+bool finished(const fs::path& dir) {
+  const RunDirectory run(dir);
+  if (!fs::exists(run.summary()) || !fs::exists(run.record())) return false;
+  std::ifstream in(run.summary());
+  const nlohmann::json s = nlohmann::json::parse(in, nullptr, false);
+  return s.is_object() && s.contains("steps") && s["steps"].is_number() &&
+         s["steps"].get<long>() >= run.read_record().target_step;
+}
+
 // The run directories a source names: a manifest's output folder, a folder of runs, or a run.
 std::vector<std::string> runs_of(const std::string& source) {
   fs::path folder = source;
@@ -66,7 +76,7 @@ std::vector<std::string> runs_of(const std::string& source) {
   if (fs::exists(RunDirectory(folder).record())) return {folder.string()};
   std::vector<std::string> dirs;
   for (const auto& entry : fs::directory_iterator(folder))
-    if (entry.is_directory() && fs::exists(RunDirectory(entry.path()).summary())) dirs.push_back(entry.path().string());
+    if (entry.is_directory() && finished(entry.path())) dirs.push_back(entry.path().string());
   std::sort(dirs.begin(), dirs.end());
   return dirs;
 }
