@@ -119,7 +119,9 @@ TEST(YieldVerdict, ClassifiesAHandWrittenTracerLog) {
   fs::remove_all(dir);
 }
 
-TEST_F(Yield, BadOptionsAndSourcesAreNamed) {
+// Options are checked before any source is read; neither needs the fixture's bisection.
+TEST(YieldInput, BadOptionsAndSourcesAreNamed) {
+  const fs::path root_ = dragsim_test::fresh_dir("yield_input");
   int code = -1;
   std::string out = output_of(kBinary + " yield " + (root_ / "src").string() + " --probe-tau 5 --window-tau 10", &code);
   EXPECT_EQ(code, 2);
@@ -134,4 +136,5 @@ TEST_F(Yield, BadOptionsAndSourcesAreNamed) {
   out = output_of(kBinary + " yield " + (root_ / "missing").string(), &code);
   EXPECT_EQ(code, 2);
   EXPECT_NE(out.find("is not a folder of runs"), std::string::npos) << out;
+  fs::remove_all(root_);
 }
