@@ -327,7 +327,7 @@ int start_run(const std::string& scenario, const std::string& out, long steps, i
 
 PYBIND11_MODULE(_core, m) {
   m.doc() = "dragsim's C++ readers and replay (use the `dragsim` package, not this module)";
-  // The exception classes live in the Python half (dragsim/errors.py) so that they can
+  // The exception classes live in the Python half (dragsim/__init__.py) so that they can
   // derive from the right builtins; they are handed in once at import.
   // Never destroyed: it must outlive the interpreter's teardown.
   static py::dict* error_classes = new py::dict();
@@ -355,6 +355,8 @@ PYBIND11_MODULE(_core, m) {
       raise("RunFailure", e);
     } catch (const std::invalid_argument& e) {
       raise("InputError", e);
+    } catch (const std::exception& e) {
+      raise("Error", e);  // anything else C++ throws (a filesystem error, say) is still a dragsim.Error
     }
   });
   m.def("version", [] { return std::string(DRAGSIM_VERSION); });

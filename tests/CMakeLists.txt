@@ -55,3 +55,8 @@ if(DRAGSIM_PYTHON)
   set_tests_properties(PythonModuleEqualsTheCli PROPERTIES TIMEOUT 300 ENVIRONMENT
     "PYTHONPATH=${CMAKE_BINARY_DIR}/python;DRAGSIM_BINARY=$<TARGET_FILE:dragsim>;DRAGSIM_SOURCE_DIR=${CMAKE_SOURCE_DIR};HDF5_PLUGIN_PATH=${DRAGSIM_HDF5_PLUGIN_DIR};OMP_WAIT_POLICY=PASSIVE")
 endif()
+
+# The reproduction's pipeline on a tiny box: sweeps, analyses, fits, dragsim yield, plots.
+add_test(NAME ReproducePipelineSmoke
+         COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/reproduce/test_smoke.sh $<TARGET_FILE:dragsim> ${CMAKE_SOURCE_DIR})
+set_tests_properties(ReproducePipelineSmoke PROPERTIES TIMEOUT 600)

@@ -7,6 +7,7 @@
 #include <fstream>
 #include <nlohmann/json.hpp>
 
+#include "checkpoint/run_directory.hpp"
 #include "tools/src/tracer_log.hpp"
 #include "tools/src/yield_probe.hpp"
 
@@ -93,11 +94,21 @@ TEST_F(Yield, ASecondCallReusesTheProbesAndGivesTheSameResult) {
   const std::string again = output_of(kBinary + " yield " + (root_ / "src").string() + kProbe, &code);
   ASSERT_EQ(code, 0) << again;
   EXPECT_EQ(slurp(root_ / "src" / "yield_probes" / "yield.json"), before);
-  // A killed probe (no summary.json) is resumed, not started again: the same result.
+  // A probe stopped halfway, as a signal leaves it (its summary at the step it reached, the
+  // later checkpoints not yet written), is resumed to its end, not taken as finished: the same result.
   const fs::path probe = result().at("densities").at(0).at("probes").at(2).at("dir").get<std::string>();
-  fs::remove(probe / "summary.json");
+  const dragsim::RunRecord rec = dragsim::RunDirectory(probe).read_record();
+  const long half = (rec.branched_at_step + rec.target_step) / 2;
+  long removed = 0;
+  for (const auto& [step, path] : dragsim::RunDirectory(probe).list_checkpoints())
+    if (step > half) removed += fs::remove(path);
+  EXPECT_GT(removed, 10);
+  nlohmann::json summary = nlohmann::json::parse(slurp(probe / "summary.json"));
+  summary["steps"] = half;
+  std::ofstream(probe / "summary.json") << summary.dump();
   ASSERT_EQ(sh(kBinary + " yield " + (root_ / "src").string() + kProbe), 0);
   EXPECT_EQ(slurp(root_ / "src" / "yield_probes" / "yield.json"), before);
+  EXPECT_EQ(nlohmann::json::parse(slurp(probe / "summary.json")).at("steps").get<long>(), rec.target_step);
 }
 
 TEST(YieldVerdict, ClassifiesAHandWrittenTracerLog) {

@@ -147,18 +147,20 @@ if os.path.exists(yp):
     y = json.load(open(yp))
     extrapolated = {round(d["phi"], 4): d for d in (json.load(open(fitp))["densities"] if os.path.exists(fitp) else [])}
     lines += ["### The yield force measured directly", "",
-              f"`dragsim yield`: each density's flowing run at its lowest force (seed {seeds[0] if seeds else 1}) "
-              f"branched at lower forces, bisected to {y['options']['tolerance']:g}; stuck means {y['stuck_means']}.", "",
-              "| phi | F0 direct | bracket [stuck, flowing] | probes | F0 extrapolated (V(F) to V = 0) |",
-              "|---|---|---|---|---|"]
+              f"`dragsim yield` (`tools/reproduce.sh`): each density's flowing run at its lowest force and "
+              f"lowest seed (the source column) branched at lower forces from its last state, bisected to "
+              f"{y['options']['tolerance']:g}; stuck means {y['stuck_means']}.", "",
+              "| phi | F0 direct | bracket [stuck, flowing] | probes | source | F0 extrapolated (V(F) to V = 0) |",
+              "|---|---|---|---|---|---|"]
     for d in y["densities"]:
         e = extrapolated.get(round(d["phi"], 4))
         ext = f"{e['F0']:.3f} +- {e['F0_err'] or float('nan'):.3f}" if e and e.get("ok") and e["F0"] is not None else "n/a"
         if "F0_direct" in d:
+            source = os.path.basename(os.path.normpath(d["source"]["run"]))
             lines.append(f"| {d['phi']:.4f} | {d['F0_direct']:.4f} | [{d['bracket'][0]:.4f}, {d['bracket'][1]:.4f}] | "
-                         f"{len(d['probes'])} | {ext} |")
+                         f"{len(d['probes'])} | {source} | {ext} |")
         else:
-            lines.append(f"| {d['phi']:.4f} | {d['problem']} | | | {ext} |")
+            lines.append(f"| {d['phi']:.4f} | {d['problem']} | | | | {ext} |")
     lines.append("")
 motion = {}
 for r in yrows:

@@ -53,6 +53,14 @@ for d in "$out"/drag_mu0/phi0.76_F0.35_mu0_seed1 "$out"/drag_mu0/phi0.76_F0.35_m
 done
 echo "== yield-force fits (Figs. 5-6) and force chains (Fig. 5b)"
 "$bin" fit $(for d in "$out"/yield/phi*; do [ -f "$d/summary.json" ] && echo "$d"; done) --out "$fig/yield_fit"
+echo "== the yield force measured directly (dragsim yield: bisection over branched probes)"
+if [ "${REPRODUCE_SMOKE:-0}" = 1 ]; then
+  yield_options=(--tolerance 0.1 --probe-tau 4 --window-tau 1)  # the pipeline, not the physics
+else
+  yield_options=(--tolerance 0.005)
+fi
+"$bin" yield "$out/yield" --out "$out/yield_probes" --workers "$workers" "${yield_options[@]}" ||
+  echo "NOTE: dragsim yield failed; see the probes' log.txt under $out/yield_probes"
 ysteps=$(steps_of yield_reduced)
 chain_run="$out/yield/phi0.82_F0.8_mu0_seed1"
 "$bin" chains "$chain_run" --step "$ysteps" >/dev/null || echo "NOTE: no force chains for $chain_run"

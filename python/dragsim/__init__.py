@@ -3,16 +3,18 @@ chains and fields, as numpy arrays.
 
     import dragsim
     r = dragsim.Run("runs/demo")
-    r.summary["tracer"]["velocity"]      # summary.json as a dict
+    r.summary["tracer"]["V_mean"]        # summary.json as a dict
     s = r.state(5000)                    # the exact state at step 5000, by replay
     s.x, s.y, s.pairs["normal_force"]    # numpy arrays
     ev = r.events("contact_begin", start=1000, stop=2000)
 
 Everything here wraps dragsim's own C++ readers and replay (the compiled `dragsim._core`):
 the numbers are the ones `dragsim replay`, `dragsim inspect`, `dragsim chains` and
-`dragsim fields` give, bit for bit. The GIL is released while C++ works, so threads that
-replay different runs run in parallel. Errors are exceptions of this module carrying the C++
-message (all derive from `dragsim.Error`).
+`dragsim fields` give, bit for bit. The GIL is released while C++ works, so other Python
+threads go on meanwhile; the module's own calls take turns (Debian's libhdf5 is the serial
+build, not thread-safe), and for the same reason h5py must not be used from another thread
+while a dragsim call runs. Errors are exceptions of this module carrying the C++ message (all
+derive from `dragsim.Error`).
 """
 import json
 import os
@@ -56,7 +58,7 @@ class TruncatedStreamWarning(UserWarning):
     """The event stream's tail is truncated or corrupt: only its valid prefix was read."""
 
 
-_core._set_error_classes({"InputError": InputError, "ScenarioError": ScenarioError,
+_core._set_error_classes({"Error": Error, "InputError": InputError, "ScenarioError": ScenarioError,
                           "CheckpointError": CheckpointError, "EventStreamError": EventStreamError,
                           "RunFailure": RunFailure})
 
@@ -166,9 +168,8 @@ class Chains(State):
         lx, ly = self.box
         dx = self.x[j] - self.x[i]
         dy = self.y[j] - self.y[i]
-        dx -= lx * np.round(dx / lx)  # periodic in x (and harmless in y inside walls)
-        if not np.isinf(ly):
-            dy -= ly * np.round(dy / ly)
+        dx -= lx * np.round(dx / lx)  # periodic in x; in y a touching pair is never half a box apart
+        dy -= ly * np.round(dy / ly)  # inside walls, so this changes nothing there
         start = np.stack([self.x[i], self.y[i]], axis=1)
         return np.stack([start, start + np.stack([dx, dy], axis=1)], axis=1)
 
@@ -200,7 +201,9 @@ class Run:
 
     @property
     def summary(self):
-        """summary.json as a dict, or None while the run has not finished."""
+        """summary.json as a dict, or None before the run has written one. A run stopped by a
+        signal writes its summary at the step it reached: compare summary["steps"] with
+        target_step."""
         p = os.path.join(self.path, "summary.json")
         if not os.path.exists(p):
             return None
@@ -277,7 +280,8 @@ def run(scenario, out, steps=None, set=None, threads=None, initial=None, force=F
     scenario: a TOML path, or a name the installation holds ("demo"); steps, threads: as
     --steps, --threads; set: {"section.key": value} as --set section.key=value; initial: a
     state file as --initial; force: replace an existing output directory; quiet: no progress
-    line. Bad input raises InputError/ScenarioError; an interrupted or failed run RunFailure."""
+    line. Bad input raises InputError/ScenarioError; a failed run RunFailure, and so does one
+    stopped by Ctrl-C (at a step, with its checkpoint: `dragsim resume OUT` continues it)."""
     overrides = [f"{k}={_toml_value(v)}" for k, v in (set or {}).items()]
     code = _core.run(os.fspath(scenario), os.fspath(out), -1 if steps is None else int(steps),
                      -1 if threads is None else int(threads), overrides, "" if initial is None else os.fspath(initial),

@@ -13,6 +13,7 @@ import re
 import shutil
 import signal
 import subprocess
+import sys
 import tempfile
 import threading
 import time
@@ -267,22 +268,37 @@ class Module(unittest.TestCase):
 
     # --- the GIL ----------------------------------------------------------------------------
     def test_the_gil_is_released_while_cpp_works(self):
-        # While one thread replays, another Python thread must run: with the GIL held it
-        # could not count at all between the two marks.
+        # With a switch interval of 2 s, a thread that holds the GIL is not preempted: had the
+        # replay (tens of ms) held it, the main thread could not count at all between the
+        # replaying thread's two marks. Released, the main thread counts all through the call.
         marks = {}
+        counter = [0]
 
         def replay():
             marks["start"] = counter[0]
-            self.r.state(749)  # 499 steps from step 250
+            self.r.state(749)  # 249 steps from the checkpoint at 500
             marks["end"] = counter[0]
 
-        counter = [0]
-        t = threading.Thread(target=replay)
-        t.start()
-        while t.is_alive():
-            counter[0] += 1
-        t.join()
+        interval = sys.getswitchinterval()
+        sys.setswitchinterval(2.0)
+        try:
+            t = threading.Thread(target=replay)
+            t.start()
+            while t.is_alive():
+                counter[0] += 1
+            t.join()
+        finally:
+            sys.setswitchinterval(interval)
         self.assertGreater(marks["end"] - marks["start"], 1000)
+
+    def test_ctrl_c_works_again_after_a_failed_run(self):
+        # A run that blows up raises RunFailure; dragsim's stop handler must not stay installed.
+        with self.assertRaises(dragsim.RunFailure):
+            dragsim.run(DEMO, os.path.join(self.root, "blows_up"), steps=2000, quiet=True,
+                        set=dict([s.split("=") for s in SMALL[:3]] + [("run.dt", "0.3")]))
+        with self.assertRaises(KeyboardInterrupt):
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(1)
 
     def test_calls_from_several_threads_take_turns_and_agree(self):
         # libhdf5 is not thread-safe: the module serialises its C++ work. Four threads at

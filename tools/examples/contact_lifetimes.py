@@ -6,7 +6,9 @@
 Each contact begin is paired with the next end of the same pair; contacts still open at the
 stream's end have no lifetime (only a lower bound) and are counted apart, as are those open at
 the run's first step (their true begin is earlier). Lifetimes are split by pair type
-(grain-grain, grain-tracer, grain-wall) and drawn as log-binned probability densities.
+(grain-grain, grain-tracer, grain-wall, tracer-wall) and drawn as log-binned probability
+densities. (`dragsim events` makes the same table in C++, with each contact's position
+relative to the tracer; this example shows the raw events from Python.)
 """
 import argparse
 
@@ -34,9 +36,11 @@ def lifetimes(ev):
 
 
 def pair_type(first, second, has_tracer):
+    """As `dragsim events` names them: the tracer is body 0, the walls have the two top ids."""
     wall = (second >= dragsim.BOTTOM_WALL_ID) | (first >= dragsim.BOTTOM_WALL_ID)
-    tracer = has_tracer & ((first == 0) | (second == 0)) & ~wall
-    return np.where(wall, "grain-wall", np.where(tracer, "grain-tracer", "grain-grain"))
+    tracer = has_tracer & ((first == 0) | (second == 0))
+    return np.where(wall, np.where(tracer, "tracer-wall", "grain-wall"),
+                    np.where(tracer, "grain-tracer", "grain-grain"))
 
 
 def main():
@@ -51,13 +55,14 @@ def main():
     first_step = int(min(ev.contact_begin["step"].min(), ev.tracer["step"].min())) if len(ev.contact_begin) else 0
     complete = rows[rows[:, 2] > first_step]  # those open at the first step began earlier: censored
     tau = (complete[:, 3] - complete[:, 2]) * dt
-    types = pair_type(complete[:, 0].astype(np.uint64), complete[:, 1].astype(np.uint64), r.state(0).has_tracer)
+    has_tracer = r.scenario["tracer"]["diameter"] > 0
+    types = pair_type(complete[:, 0].astype(np.uint64), complete[:, 1].astype(np.uint64), has_tracer)
     print(f"{len(ev.contact_begin)} begins, {len(ev.contact_end)} ends: {len(complete)} complete lifetimes, "
           f"{still_open} still open, {len(rows) - len(complete)} open at the first step")
     fig, ax = plt.subplots(figsize=(7, 4.5))
     if len(tau):
         bins = np.logspace(np.log10(max(tau.min(), dt)), np.log10(tau.max()) + 1e-9, 30)
-        for kind in ("grain-grain", "grain-tracer", "grain-wall"):
+        for kind in ("grain-grain", "grain-tracer", "grain-wall", "tracer-wall"):
             t = tau[types == kind]
             if len(t) == 0:
                 continue

@@ -1,3 +1,4 @@
+// The pool waits for any child (waitpid(-1)), so it must be the only one reaping children.
 #include "tools/src/process_pool.hpp"
 
 #include <sys/wait.h>

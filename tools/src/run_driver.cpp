@@ -32,6 +32,31 @@ namespace {
 std::atomic<int> stop_signal{0};
 extern "C" void on_stop_signal(int sig) { stop_signal = sig; }
 
+// SIGINT and SIGTERM stop the loop at a step; the previous handlers come back when the loop
+// ends, and also when it throws (a blow-up): inside Python (dragsim.run) Ctrl-C must work again.
+class StopSignals {
+ public:
+  StopSignals() {
+    stop_signal = 0;
+    previous_int_ = std::signal(SIGINT, on_stop_signal);
+    previous_term_ = std::signal(SIGTERM, on_stop_signal);
+  }
+  ~StopSignals() { restore(); }
+  StopSignals(const StopSignals&) = delete;
+  StopSignals& operator=(const StopSignals&) = delete;
+  void restore() {
+    if (restored_) return;
+    std::signal(SIGINT, previous_int_);
+    std::signal(SIGTERM, previous_term_);
+    restored_ = true;
+  }
+
+ private:
+  void (*previous_int_)(int) = SIG_DFL;
+  void (*previous_term_)(int) = SIG_DFL;
+  bool restored_ = false;
+};
+
 // A state that has blown up: a non-finite value, an overlap over half a small grain, or a
 // body moving more than a twentieth of a grain per step (energy growing without bound).
 // Returns what went wrong, naming the step, the body and the likely cause; empty if fine.
@@ -347,9 +372,7 @@ int drive_run_logged(Simulation& sim, const Scenario& scenario, const RunDirecto
     outputs.observe(true);
   }
 
-  stop_signal = 0;
-  auto previous_int = std::signal(SIGINT, on_stop_signal);
-  auto previous_term = std::signal(SIGTERM, on_stop_signal);
+  StopSignals signals;
   const long first = sim.step_count();
   Progress progress(first, target, !options.quiet);
   const long sample_every = scenario.integer("output.sample_every");
@@ -395,8 +418,7 @@ int drive_run_logged(Simulation& sim, const Scenario& scenario, const RunDirecto
   sim.complete_kick();  // a signal may have stopped the loop after a kick_pending step
   const double loop_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - loop_start).count();
   progress.finish();
-  std::signal(SIGINT, previous_int);
-  std::signal(SIGTERM, previous_term);
+  signals.restore();
   if (const std::string problem = stability_problem(sim, small_diameter, contact_time); !problem.empty())
     throw RunFailure(problem + ". Stopped without writing this state; the last checkpoint (step " +
                      std::to_string(outputs.last_checkpoint()) + ") is kept");

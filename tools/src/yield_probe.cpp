@@ -1,3 +1,6 @@
+// `dragsim yield`: the probes of each density's bisection are ordinary runs branched from its
+// flowing source, started, resumed or extended by child processes (a process pool), and
+// classified from their tracer samples alone.
 #include "tools/src/yield_probe.hpp"
 
 #include <algorithm>
@@ -174,8 +177,9 @@ int yield_command(const YieldOptions& o) {
       if (!fs::exists(probe.record())) {
         jobs.push_back({self, "branch", d->checkpoint, "--out", d->probe, "--steps", std::to_string(probe_steps),
                         "--set", "tracer.force=" + number(d->probe_force), "--quiet"});
-      } else if (!fs::exists(probe.summary())) {
-        jobs.push_back({self, "resume", d->probe, "--quiet"});  // cut off by a kill: finish it
+      } else if (!finished(probe.root())) {
+        // Cut off by a kill or a signal (whose summary is at the step it reached): finish it.
+        jobs.push_back({self, "resume", d->probe, "--quiet"});
       } else {
         // Finished: classified below, or (still decelerating) run on by probe_tau.
         const ProbeVerdict v = classify_probe(d->probe, std::lround(o.window_tau / d->source.dt), o.stuck_speed, o.decel);
