@@ -115,9 +115,10 @@ TEST(YieldVerdict, ClassifiesAHandWrittenTracerLog) {
   const fs::path dir = dragsim_test::fresh_dir("yield_verdict");
   {
     dragsim::TracerLog log(dir / "tracer.csv", 1000);
-    // v_x = -0.1 for steps <= 800 (the window before), then -0.05 (the last window of 100 steps).
+    // Through the bed: v_x = -0.1 up to step 900, then -0.05 (the last window of 100 steps),
+    // with the bed drifting at u_x = -0.02 throughout (which the verdict must take away).
     for (long step = 0; step <= 1000; step += 10)
-      log.append({step, 0.0, 0.0, 0.0, step > 900 ? -0.05 : -0.1, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0});
+      log.append({step, 0.0, 0.0, 0.0, step > 900 ? -0.07 : -0.12, 0.0, 0.0, 0.0, 0.0, -0.02, 0.0, 0.0});
   }
   const dragsim::ProbeVerdict v = dragsim::classify_probe(dir.string(), 100, 0.01, 0.2);
   EXPECT_DOUBLE_EQ(v.window_speed, 0.05);

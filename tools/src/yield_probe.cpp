@@ -32,10 +32,11 @@ ProbeVerdict classify_probe(const std::string& run_dir, long window_steps, doubl
   double sum = 0.0, previous = 0.0;
   long previous_samples = 0;
   for (const TracerRow& r : rows) {
+    const double speed = -(r.vx - r.grains_vx);  // through the bed, not with it
     if (r.step > last - window_steps)
-      sum += -r.vx, ++v.samples;
+      sum += speed, ++v.samples;
     else if (r.step > last - 2 * window_steps)
-      previous += -r.vx, ++previous_samples;
+      previous += speed, ++previous_samples;
   }
   v.window_speed = sum / v.samples;
   v.previous_speed = previous_samples > 0 ? previous / previous_samples : v.window_speed;
@@ -219,7 +220,7 @@ int yield_command(const YieldOptions& o) {
   }
 
   nlohmann::ordered_json j;
-  j["stuck_means"] = "the tracer's mean speed -<v_x> over the last " + number(o.window_tau) + " tau of a " +
+  j["stuck_means"] = "the tracer's mean speed through the bed -<v_x - u_x> (u_x: the grains' centre of mass) over the last " + number(o.window_tau) + " tau of a " +
                      number(o.probe_tau) + " tau probe is below " + number(o.stuck_speed) +
                      " d/tau; a probe whose window is over " + number(100 * o.decel) +
                      "% slower than the window before is still decelerating and runs on by " + number(o.probe_tau) +

@@ -22,8 +22,10 @@ struct YieldOptions {
   double v_low = 0.1, v_high = 0.3;  // the extrapolation's fit window in V, as `dragsim fit`
 };
 
-// A probe's verdict from its tracer samples: the mean of -v_x (the drive pulls along -x)
-// over the last `window_steps` steps and over the window before it. Stuck: the last window's
+// A probe's verdict from its tracer samples: the mean of -(v_x - u_x), the tracer's speed
+// through the bed (the drive pulls along -x; u_x is the grains' centre-of-mass velocity, which
+// drifts when walls and plate cannot hold the pull), over the last `window_steps` steps and
+// over the window before it. Stuck: the last window's
 // speed is below `stuck_speed`. Decelerating: not stuck, and more than `decel` (a fraction)
 // slower than the window before; such a probe has not decided yet and is run on.
 struct ProbeVerdict {
