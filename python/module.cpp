@@ -156,18 +156,11 @@ py::dict state_dict(const Simulation& sim, const std::string& from_path, bool wi
   if (with_forces) {
     std::vector<ChainContact> chain;
     sim.force_chain(chain);
-    std::vector<std::uint32_t> first, second;
-    std::vector<double> fn, ft;
-    for (const ChainContact& c : chain) {
-      first.push_back(c.first);
-      second.push_back(c.second);
-      fn.push_back(c.normal_force);
-      ft.push_back(c.tangential_force);
-    }
-    d["pair_first"] = to_numpy(first);
-    d["pair_second"] = to_numpy(second);
-    d["pair_normal_force"] = to_numpy(fn);
-    d["pair_tangential_force"] = to_numpy(ft);
+    const ChainColumns c = chain_columns(chain);
+    d["pair_first"] = to_numpy(c.first);
+    d["pair_second"] = to_numpy(c.second);
+    d["pair_normal_force"] = to_numpy(c.normal_force);
+    d["pair_tangential_force"] = to_numpy(c.tangential_force);
   }
   return d;
 }

@@ -28,6 +28,17 @@ void write_text(const std::string& path, const std::ostringstream& text) { write
 
 }  // namespace
 
+ChainColumns chain_columns(const std::vector<ChainContact>& chain) {
+  ChainColumns c;
+  for (const ChainContact& contact : chain) {
+    c.first.push_back(contact.first);
+    c.second.push_back(contact.second);
+    c.normal_force.push_back(contact.normal_force);
+    c.tangential_force.push_back(contact.tangential_force);
+  }
+  return c;
+}
+
 ChainStatistics chain_statistics(const std::vector<ChainContact>& chain, std::size_t bodies, bool has_tracer) {
   ChainStatistics s;
   s.contacts = chain.size();
@@ -69,14 +80,12 @@ void ChainObserver::observe(const std::string& dir, const Simulation& sim) {
   const ChainStatistics stats = chain_statistics(chain, b.size(), sim.has_tracer());
   const fs::path base = fs::path(dir) / "chains" / ("step_" + std::to_string(step));
   fs::create_directories(base.parent_path());
-  std::vector<std::uint32_t> first, second;
-  std::vector<double> fn, ft;
-  for (const ChainContact& c : chain) {
-    first.push_back(c.first);
-    second.push_back(c.second);
-    fn.push_back(c.normal_force);
-    ft.push_back(c.tangential_force);
-  }
+  const ChainColumns columns = chain_columns(chain);
+  // Plain references, not a structured binding: clang 14 cannot capture those in a lambda.
+  const std::vector<std::uint32_t>& first = columns.first;
+  const std::vector<std::uint32_t>& second = columns.second;
+  const std::vector<double>& fn = columns.normal_force;
+  const std::vector<double>& ft = columns.tangential_force;
   const std::string h5 = base.string() + ".h5";
   write_file_atomically(h5, [&](const std::string& tmp) {
     H5OutputFile file(tmp, h5);

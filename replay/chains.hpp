@@ -21,6 +21,13 @@ struct ChainStatistics {
 };
 ChainStatistics chain_statistics(const std::vector<ChainContact>& chain, std::size_t bodies, bool has_tracer);
 
+// The network as columns (the HDF5 file's datasets, Python's arrays), in the chain's order.
+struct ChainColumns {
+  std::vector<std::uint32_t> first, second;
+  std::vector<double> normal_force, tangential_force;
+};
+ChainColumns chain_columns(const std::vector<ChainContact>& chain);
+
 // Writes DIR/chains/step_K.{h5,vtk,csv,json} (and .png when matplotlib is there) at every
 // wanted step. Equal, bitwise, to a force-chain frame the live run wrote at K.
 class ChainObserver : public Observer {
