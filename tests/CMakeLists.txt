@@ -60,3 +60,11 @@ endif()
 add_test(NAME ReproducePipelineSmoke
          COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/reproduce/test_smoke.sh $<TARGET_FILE:dragsim> ${CMAKE_SOURCE_DIR})
 set_tests_properties(ReproducePipelineSmoke PROPERTIES TIMEOUT 600)
+if(DRAGSIM_PYTHON)
+  # The issue's own check: `PYTHONPATH=build/python python3 -c 'import dragsim'` with whatever
+  # python3 the PATH gives (here a pyenv 3.11 without numpy, which borrows Debian's copies).
+  add_test(NAME PythonModuleImportsWithPathPython3
+           COMMAND sh -c "python3 -c 'import dragsim; print(dragsim.__version__)'")
+  set_tests_properties(PythonModuleImportsWithPathPython3 PROPERTIES ENVIRONMENT "PYTHONPATH=${CMAKE_BINARY_DIR}/python"
+                       PASS_REGULAR_EXPRESSION "^${PROJECT_VERSION}")
+endif()

@@ -18,9 +18,30 @@ derive from `dragsim.Error`).
 """
 import json
 import os
+import sys
 import warnings
 
-import numpy as np
+
+def _debian_packages():
+    """numpy (and h5py, matplotlib) come as Debian packages for Debian's /usr/bin/python3. An
+    interpreter of the same Python version without them (a pyenv `python3` on the PATH) may
+    use Debian's copies: the compiled module and numpy need only the same CPython 3.x ABI."""
+    import glob
+    debian = "/usr/lib/python3/dist-packages"
+    tag = sys.implementation.cache_tag  # cpython-311: Debian's numpy must be built for this ABI
+    if glob.glob(os.path.join(debian, "numpy", "core", f"_multiarray_umath.{tag}-*.so")) and debian not in sys.path:
+        sys.path.append(debian)
+
+
+try:
+    import numpy as np
+except ImportError:
+    _debian_packages()
+    try:
+        import numpy as np
+    except ImportError as e:
+        raise ImportError("dragsim needs numpy: use Debian's /usr/bin/python3 with python3-numpy "
+                          f"(this is {sys.executable}, Python {sys.version.split()[0]})") from e
 
 from . import _core
 
