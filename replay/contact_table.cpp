@@ -6,7 +6,6 @@
 #include <unistd.h>
 
 #include <algorithm>
-#include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -21,6 +20,7 @@
 #include "checkpoint/scenario.hpp"
 #include "replay/h5_dataset.hpp"
 #include "replay/observer.hpp"
+#include "replay/progress_line.hpp"
 #include "replay/replay.hpp"
 
 namespace dragsim {
@@ -202,50 +202,25 @@ void place(const Simulation& sim, ContactLifetime& row) {
   row.angle_deg = angle + 0.0;  // no -0
 }
 
-// A progress line on stderr, as the run's (every half second on a terminal, else each tenth).
-class Progress {
- public:
-  explicit Progress(long total) : total_(std::max(total, 1L)), tty_(isatty(STDERR_FILENO)), last_(Clock::now()) {}
-  void update(long done, long step) {
-    const auto now = Clock::now();
-    const int decile = static_cast<int>(10 * done / total_);
-    if (!(tty_ ? std::chrono::duration<double>(now - last_).count() >= 0.5 : decile > decile_)) return;
-    last_ = now;
-    decile_ = decile;
-    std::fprintf(stderr, "%scontact positions: step %ld, %ld/%ld begin steps (%3.0f%%)%s", tty_ ? "\r" : "", step,
-                 done, total_, 100.0 * done / total_, tty_ ? "   " : "\n");
-  }
-  void finish() {
-    if (tty_) std::fprintf(stderr, "\n");
-  }
-
- private:
-  using Clock = std::chrono::steady_clock;
-  long total_;
-  bool tty_;
-  Clock::time_point last_;
-  int decile_ = 0;
-};
-
 // Wants exactly the begin steps of the rows it places.
 class BeginObserver : public Observer {
  public:
   BeginObserver(std::vector<ContactLifetime>& rows, std::map<long, std::vector<std::size_t>> at)
-      : rows_(rows), at_(std::move(at)), progress_(static_cast<long>(at_.size())) {}
+      : rows_(rows), at_(std::move(at)), progress_("contact positions", static_cast<long>(at_.size())) {}
   long next_step(long now) const override {
     const auto it = at_.lower_bound(now);
     return it == at_.end() ? kNoStep : it->first;
   }
   void observe(const std::string&, const Simulation& sim) override {
     for (std::size_t k : at_.at(sim.step_count())) place(sim, rows_[k]);
-    progress_.update(++done_, sim.step_count());
+    progress_.update(++done_, "step " + std::to_string(sim.step_count()));
   }
   void end_run(const std::string&) override { progress_.finish(); }
 
  private:
   std::vector<ContactLifetime>& rows_;
   std::map<long, std::vector<std::size_t>> at_;
-  Progress progress_;
+  ProgressLine progress_;
   long done_ = 0;
 };
 

@@ -10,7 +10,6 @@
 #include <algorithm>
 #include <cctype>
 #include <cerrno>
-#include <chrono>
 #include <cmath>
 #include <csignal>
 #include <cstdio>
@@ -32,10 +31,6 @@ namespace {
 
 constexpr Rgb kInk{0, 0, 0}, kPaper{255, 255, 255};
 constexpr Rgb kForceBackground{16, 16, 16};
-
-double seconds_now() {
-  return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
-}
 
 // Calls draw(dx, dy) for each periodic image of a shape spanning [x0, x1] x [y0, y1] that
 // reaches into the box: the shape itself, and its copies one box over where it crosses an
@@ -348,7 +343,7 @@ MovieObserver::MovieObserver(const MovieOptions& options, MovieColor color, int 
     : o_(options), steps_{options.from, options.to, options.every}, image_(width, height) {
   style_.color = color;
   total_ = options.to >= options.from ? (options.to - options.from) / options.every + 1 : 0;
-  started_ = seconds_now();
+  progress_ = ProgressLine("movie: frames", total_);
 }
 
 void MovieObserver::observe(const std::string& dir, const Simulation& sim) {
@@ -359,18 +354,8 @@ void MovieObserver::observe(const std::string& dir, const Simulation& sim) {
   if (!encoder_) encoder_ = std::make_unique<VideoEncoder>(o_.out, image_.width(), image_.height(), o_.fps);
   encoder_->write(image_);
   ++frames_;
-  // Progress: on a terminal every half second, otherwise at each tenth.
-  const double now = seconds_now(), elapsed = now - started_;
-  const bool tty = isatty(STDERR_FILENO);
-  const int decile = static_cast<int>(10 * frames_ / std::max(total_, 1L));
-  if (tty ? (now - last_print_ >= 0.5 || frames_ == total_) : decile > last_decile_) {
-    last_print_ = now;
-    last_decile_ = decile;
-    const double rate = frames_ / std::max(elapsed, 1e-9);
-    std::fprintf(stderr, "%smovie: frame %ld/%ld (%3.0f%%)  %.1f frames/s  ETA %.0f s%s", tty ? "\r" : "", frames_,
-                 total_, 100.0 * frames_ / std::max(total_, 1L), rate, (total_ - frames_) / rate, tty ? "   " : "\n");
-    if (tty && frames_ == total_) std::fprintf(stderr, "\n");
-  }
+  progress_.update(frames_, "step " + std::to_string(sim.step_count()));
+  if (frames_ == total_) progress_.finish();
 }
 
 void MovieObserver::finish() {

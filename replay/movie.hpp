@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "replay/observer.hpp"
+#include "replay/progress_line.hpp"
 #include "replay/raster.hpp"
 
 namespace dragsim {
@@ -122,8 +123,7 @@ class MovieObserver : public Observer {
   Image image_;
   std::unique_ptr<VideoEncoder> encoder_;  // opened at the first frame
   long frames_ = 0, total_ = 0;
-  double started_ = 0.0, last_print_ = -1.0;
-  int last_decile_ = -1;
+  ProgressLine progress_{"movie: frames", 0};
 };
 
 // `dragsim movie DIR --from K1 --to K2 ...`. Returns the exit code.

@@ -263,7 +263,7 @@ TEST_F(Movie, FramesAreTheReplayedStatesInBothColourModes) {
     int code = -1;
     const std::string said = output_of(movie_args(out, "--color " + color), &code);
     ASSERT_EQ(code, 0) << said;
-    EXPECT_NE(said.find("movie: frame 4/4"), std::string::npos) << said;
+    EXPECT_NE(said.find("movie: frames: 4/4"), std::string::npos) << said;
     const std::string probe = output_of("ffprobe -v error -count_frames -select_streams v:0 -show_entries "
                                         "stream=nb_read_frames,width,height -of csv=p=0 " + out);
     EXPECT_EQ(probe, "320,160," + std::to_string(kFrames) + "\n");

@@ -6,7 +6,6 @@
 #include <unistd.h>
 
 #include <charconv>
-#include <chrono>
 #include <cmath>
 #include <concepts>
 #include <cstdio>
@@ -23,6 +22,7 @@
 #include "checkpoint/source_version.hpp"
 #include "engine/simulation.hpp"
 #include "replay/h5_dataset.hpp"
+#include "replay/progress_line.hpp"
 #include "tools/src/gsd_file.hpp"
 
 namespace dragsim {
@@ -493,36 +493,24 @@ class PvdSeries final : public FrameSink {
 };
 
 // ---- the pass ---------------------------------------------------------------------------
-// Feeds every sampled step to the sink, with a progress line on stderr (updated in place on
-// a terminal, otherwise a line every tenth of the frames).
+// Feeds every sampled step to the sink, with a progress line on stderr.
 class TrajectoryObserver final : public Observer {
  public:
   TrajectoryObserver(const SampleSteps& steps, FrameSink& sink, std::size_t frames)
-      : steps_(steps), sink_(sink), frames_(frames), tty_(isatty(STDERR_FILENO)), last_(Clock::now()) {}
+      : steps_(steps), sink_(sink), progress_("export: frames", static_cast<long>(frames)) {}
   long next_step(long now) const override { return steps_.next(now); }
   void observe(const std::string&, const Simulation& sim) override {
     sink_.frame(sim, written_++);
-    const auto now = Clock::now();
-    const std::size_t tenth = 10 * written_ / frames_;
-    if (tty_ ? std::chrono::duration<double>(now - last_).count() >= 0.5 || written_ == frames_ : tenth > tenth_) {
-      std::fprintf(stderr, "%sexport: frame %zu/%zu (step %ld)%s", tty_ ? "\r" : "", written_, frames_,
-                   sim.step_count(), tty_ ? "   " : "\n");
-      last_ = now;
-      tenth_ = tenth;
-    }
+    progress_.update(static_cast<long>(written_), "step " + std::to_string(sim.step_count()));
   }
-  void end_run(const std::string&) override {
-    if (tty_) std::fprintf(stderr, "\n");
-  }
+  void end_run(const std::string&) override { progress_.finish(); }
   std::size_t written() const { return written_; }
 
  private:
-  using Clock = std::chrono::steady_clock;
   SampleSteps steps_;
   FrameSink& sink_;
-  std::size_t frames_, written_ = 0, tenth_ = 0;
-  bool tty_;
-  Clock::time_point last_;
+  ProgressLine progress_;
+  std::size_t written_ = 0;
 };
 
 // Can `out` be written (its folder exists and is writable; for .pvd, the frames folder and
