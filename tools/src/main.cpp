@@ -267,9 +267,9 @@ int main(int argc, char** argv) {
   yield_cmd->add_option("--stuck-speed", yield.stuck_speed,
                         "stuck: mean tracer speed over the window below this, d/tau (default 0.005)");
   yield_cmd->add_option("--decel", yield.decel,
-                        "still decelerating: the window this fraction slower than the one before (default 0.2)");
+                        "still decelerating: the window this fraction slower than the one before (default 0.05)");
   yield_cmd->add_option("--max-extensions", yield.max_extensions,
-                        "run a decelerating probe on by --probe-tau at most this often (default 3)")
+                        "run a decelerating probe on by --probe-tau at most this often (default 4)")
       ->check(at_least(0));
   yield_cmd->add_option("--workers", yield.workers, "probes at once (default 2)")->check(at_least(1));
   yield_cmd->add_option("--v-low", yield.v_low, "extrapolation: lower end of the V window (default 0.1)");

@@ -16,8 +16,10 @@ struct YieldOptions {
   double probe_tau = 100.0;          // each probe runs this long after its branch point
   double window_tau = 20.0;          // and is classified on its last this-many tau
   double stuck_speed = 0.005;        // stuck: the tracer's mean speed over the window below this (d/tau)
-  double decel = 0.2;                // still decelerating: the window this much slower than the one before
-  int max_extensions = 3;            // a decelerating probe runs on by probe_tau at most this often
+  // Still decelerating: the window this much slower than the one before. 5%, not more: on the
+  // paper's bed near jamming probes slowing by 10-15% per 20 tau still settled later.
+  double decel = 0.05;
+  int max_extensions = 4;            // a decelerating probe runs on by probe_tau at most this often
   int workers = 2;                   // probes at once (one per density)
   double v_low = 0.1, v_high = 0.3;  // the extrapolation's fit window in V, as `dragsim fit`
 };
