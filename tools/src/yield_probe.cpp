@@ -121,6 +121,22 @@ struct Density {
   std::vector<DragPoint> points;  // for the extrapolation
 };
 
+// A finished probe's verdict, and whether it runs on (still decelerating, extensions left).
+struct ProbeState {
+  ProbeVerdict verdict;
+  RunRecord record;
+  bool runs_on = false;
+  double tau(double dt) const { return (record.target_step - record.branched_at_step) * dt; }
+};
+ProbeState probe_state(const std::string& dir, const YieldOptions& o, double dt) {
+  ProbeState p;
+  p.verdict = classify_probe(dir, std::lround(o.window_tau / dt), o.stuck_speed, o.decel);
+  p.record = RunDirectory(dir).read_record();
+  const long extensions = (p.record.target_step - p.record.branched_at_step) / std::lround(o.probe_tau / dt) - 1;
+  p.runs_on = p.verdict.decelerating && extensions < o.max_extensions;
+  return p;
+}
+
 }  // namespace
 
 int yield_command(const YieldOptions& o) {
@@ -183,11 +199,10 @@ int yield_command(const YieldOptions& o) {
         jobs.push_back({self, "resume", d->probe, "--quiet"});
       } else {
         // Finished: classified below, or (still decelerating) run on by probe_tau.
-        const ProbeVerdict v = classify_probe(d->probe, std::lround(o.window_tau / d->source.dt), o.stuck_speed, o.decel);
-        const RunRecord rec = probe.read_record();
-        const long extensions = (rec.target_step - rec.branched_at_step) / probe_steps - 1;
-        if (v.decelerating && extensions < o.max_extensions)
-          jobs.push_back({self, "resume", d->probe, "--steps", std::to_string(rec.target_step + probe_steps), "--quiet"});
+        const ProbeState p = probe_state(d->probe, o, d->source.dt);
+        if (p.runs_on)
+          jobs.push_back(
+              {self, "resume", d->probe, "--steps", std::to_string(p.record.target_step + probe_steps), "--quiet"});
       }
       if (jobs.size() > jobs_before) names.push_back(probe.root().filename().string());
     }
@@ -202,15 +217,13 @@ int yield_command(const YieldOptions& o) {
     }
     for (std::size_t i = 0; i < open.size(); ++i) {
       Density& d = *open[i];
-      const long probe_steps = std::lround(o.probe_tau / d.source.dt);
-      const ProbeVerdict v = classify_probe(dirs[i], std::lround(o.window_tau / d.source.dt), o.stuck_speed, o.decel);
-      const RunRecord rec = RunDirectory(dirs[i]).read_record();
-      const long extensions = (rec.target_step - rec.branched_at_step) / probe_steps - 1;
-      if (v.decelerating && extensions < o.max_extensions) continue;  // runs on next round
+      const ProbeState p = probe_state(dirs[i], o, d.source.dt);
+      if (p.runs_on) continue;  // runs on next round
+      const ProbeVerdict& v = p.verdict;
       (v.stuck ? d.bracket.stuck : d.bracket.flowing) = forces[i];
       d.probes.push_back({{"force", forces[i]},
                           {"dir", dirs[i]},
-                          {"tau", (rec.target_step - rec.branched_at_step) * d.source.dt},
+                          {"tau", p.tau(d.source.dt)},
                           {"window_speed", v.window_speed},
                           {"previous_window_speed", v.previous_speed},
                           {"class", v.stuck ? "stuck" : "flowing"},
