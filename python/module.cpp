@@ -130,9 +130,9 @@ py::dict tracer_columns(const std::string& dir) {
   return d;
 }
 
-// The complete state of a simulation as arrays, and its touching pairs with their forces
-// when the engine has evaluated them (not at a freshly restored step).
-py::dict state_dict(const Simulation& sim, const std::string& from_path, bool with_forces) {
+// The complete state of a simulation as arrays, and `chain` (its touching pairs with their
+// forces, when the engine has evaluated them: not at a freshly restored step) as columns.
+py::dict state_dict(const Simulation& sim, const std::string& from_path, const std::vector<ChainContact>* chain) {
   const Bodies& b = sim.bodies();
   py::dict d;
   d["step"] = sim.step_count();
@@ -153,10 +153,8 @@ py::dict state_dict(const Simulation& sim, const std::string& from_path, bool wi
   d["torque"] = to_numpy(b.torque);
   d["radius"] = to_numpy(b.radius);
   d["mass"] = to_numpy(b.mass);
-  if (with_forces) {
-    std::vector<ChainContact> chain;
-    sim.force_chain(chain);
-    const ChainColumns c = chain_columns(chain);
+  if (chain) {
+    const ChainColumns c = chain_columns(*chain);
     d["pair_first"] = to_numpy(c.first);
     d["pair_second"] = to_numpy(c.second);
     d["pair_normal_force"] = to_numpy(c.normal_force);
@@ -169,6 +167,7 @@ py::dict state_dict(const Simulation& sim, const std::string& from_path, bool wi
 // the step (the last force evaluation must exist); the bits of the state are the same either way.
 py::dict state_at(const std::string& dir, long step, int threads) {
   std::optional<ReplayedState> r;
+  std::vector<ChainContact> chain;
   bool with_forces = true;
   {
     CppWork work;
@@ -177,8 +176,9 @@ py::dict state_at(const std::string& dir, long step, int threads) {
     for (const auto& [s, path] : run.list_checkpoints()) earlier = earlier || s < step;
     with_forces = earlier;  // step 0 (or the first checkpoint's step): no evaluation yet
     r.emplace(replay_to(dir, step, threads, with_forces));
+    if (with_forces) r->sim.force_chain(chain);
   }
-  return state_dict(r->sim, r->from_path, with_forces);
+  return state_dict(r->sim, r->from_path, with_forces ? &chain : nullptr);
 }
 
 // The valid prefix of the event stream, filtered by kind and step, as flat columns.
@@ -230,7 +230,7 @@ py::dict events_of(const std::string& path, const std::string& kind, long start,
   py::dict d;
   d["fingerprint"] = s.fingerprint;
   d["provenance"] = s.provenance;
-  d["tail"] = s.tail == StreamTail::clean ? "clean" : s.tail == StreamTail::truncated ? "truncated" : "corrupt";
+  d["tail"] = stream_tail_name(s.tail);
   d["problem"] = s.problem;
   d["valid_bytes"] = s.valid_bytes;
   d["file_bytes"] = s.file_bytes;
@@ -253,15 +253,15 @@ py::dict events_of(const std::string& path, const std::string& kind, long start,
 py::dict chains_at(const std::string& dir, long step, int threads) {
   if (step < 1) throw InputError("chains: step must be >= 1 (the forces need a replayed step; step 0 has none)");
   std::optional<ReplayedState> r;
+  std::vector<ChainContact> chain;
   ChainStatistics stats;
   {
     CppWork work;
     r.emplace(replay_to(dir, step, threads, true));
-    std::vector<ChainContact> chain;
     r->sim.force_chain(chain);
     stats = chain_statistics(chain, r->sim.bodies().size(), r->sim.has_tracer());
   }
-  py::dict d = state_dict(r->sim, r->from_path, true);
+  py::dict d = state_dict(r->sim, r->from_path, &chain);
   py::dict st;
   st["contacts"] = stats.contacts;
   st["coordination"] = stats.coordination;

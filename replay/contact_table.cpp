@@ -245,10 +245,6 @@ void write_csv(const fs::path& out, const fs::path& changes_out, const std::vect
   write_file_atomically(changes_out, c.str());
 }
 
-const char* tail_name(StreamTail tail) {
-  return tail == StreamTail::clean ? "clean" : tail == StreamTail::truncated ? "truncated" : "corrupt";
-}
-
 }  // namespace
 
 int events_command(const EventsOptions& o) {
@@ -281,12 +277,12 @@ int events_command(const EventsOptions& o) {
   const long first = pairing.first_step(), last = pairing.last_seen_step();
   const std::string damaged = s.tail == StreamTail::clean
                                   ? ""
-                                  : std::string(" (its tail is ") + tail_name(s.tail) + ": the valid prefix ends there)";
+                                  : std::string(" (its tail is ") + stream_tail_name(s.tail) + ": the valid prefix ends there)";
   if (s.tail != StreamTail::clean)
     std::fprintf(stderr,
                  "dragsim events: warning: %s is %s after %llu of %llu bytes (%s); the table holds its valid prefix, "
                  "steps %ld to %ld\n",
-                 stream.c_str(), tail_name(s.tail), static_cast<unsigned long long>(s.valid_bytes),
+                 stream.c_str(), stream_tail_name(s.tail), static_cast<unsigned long long>(s.valid_bytes),
                  static_cast<unsigned long long>(s.file_bytes), s.problem.c_str(), first, last);
   const long w_from = o.from >= 0 ? o.from : first, w_to = o.to >= 0 ? o.to : last;
   if (w_from < first || w_to > last || w_to < w_from)
@@ -344,7 +340,7 @@ int events_command(const EventsOptions& o) {
   j["stream"] = {{"path", stream.string()},
                  {"first_step", first},
                  {"last_step", last},
-                 {"tail", tail_name(s.tail)},
+                 {"tail", stream_tail_name(s.tail)},
                  {"problem", s.problem},
                  {"valid_bytes", s.valid_bytes},
                  {"file_bytes", s.file_bytes},

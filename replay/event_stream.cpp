@@ -585,4 +585,8 @@ bool is_event_stream_file(const std::string& path) {
   return n == sizeof buf && read_le32(buf) == kSkippableMagic && std::memcmp(buf + 8, kMagicId, kMagicIdLen) == 0;
 }
 
+const char* stream_tail_name(StreamTail tail) {
+  return tail == StreamTail::clean ? "clean" : tail == StreamTail::truncated ? "truncated" : "corrupt";
+}
+
 }  // namespace dragsim

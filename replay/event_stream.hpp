@@ -70,6 +70,7 @@ class EventWriter {
 };
 
 enum class StreamTail { clean, truncated, corrupt };
+const char* stream_tail_name(StreamTail tail);  // "clean", "truncated", "corrupt"
 
 struct StreamContents {
   std::string fingerprint;          // from the header frame
