@@ -51,16 +51,19 @@ target_include_directories(dragsim_xxhash SYSTEM INTERFACE ${XXHASH_INCLUDE_DIR}
 target_link_libraries(dragsim_xxhash INTERFACE ${XXHASH_LIBRARY})
 
 file(GLOB ENGINE_SOURCES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/engine/*.cpp)
-# The AVX2 pair loop is chosen at run time (engine/pair_forces.hpp); only its file gets
-# AVX2, never FMA. Elsewhere it is left out and the scalar loop stands in.
-# One switch for both: CMake builds the AVX2 file exactly when the code expects it.
+# The AVX2 and AVX-512 pair loops are chosen at run time (engine/pair_forces.hpp); only
+# their files get those instructions, never FMA. Elsewhere they are left out and the scalar
+# loop stands in. One switch for all: CMake builds the vector files exactly when the code
+# expects them.
 if(CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64" AND CMAKE_SIZEOF_VOID_P EQUAL 8)
   set(DRAGSIM_AVX2_KERNEL 1)
   set_source_files_properties(${CMAKE_SOURCE_DIR}/engine/pair_forces_avx2.cpp PROPERTIES
                               COMPILE_OPTIONS "-mavx2;-mno-fma;-Wno-psabi")
+  set_source_files_properties(${CMAKE_SOURCE_DIR}/engine/pair_forces_avx512.cpp ${CMAKE_SOURCE_DIR}/engine/kick_drift_avx512.cpp PROPERTIES
+                              COMPILE_OPTIONS "-mavx512f;-mavx512dq;-mbmi2;-mno-fma;-Wno-psabi;-Wno-maybe-uninitialized")
 else()
   set(DRAGSIM_AVX2_KERNEL 0)
-  list(FILTER ENGINE_SOURCES EXCLUDE REGEX "_avx2\\.cpp$")
+  list(FILTER ENGINE_SOURCES EXCLUDE REGEX "_avx(2|512)\\.cpp$")
 endif()
 add_library(dragsim_engine STATIC ${ENGINE_SOURCES})
 target_include_directories(dragsim_engine PUBLIC ${CMAKE_SOURCE_DIR})

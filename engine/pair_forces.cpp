@@ -1,8 +1,12 @@
 #include "engine/pair_forces.hpp"
 
 #include <cmath>
+#include <cstring>
+#include <stdexcept>
+#include <string>
 
 #include "engine/contact_list.hpp"
+#include "engine/kick_drift.hpp"
 
 namespace dragsim {
 
@@ -68,13 +72,28 @@ template void pair_forces_scalar<true>(const PairForceArgs&, long, long);
 template void pair_forces_scalar<false>(const PairForceArgs&, long, long);
 
 #if !DRAGSIM_AVX2_KERNEL
-// Built without the AVX2 file (not x86-64): the scalar loop only.
+// Built without the vector files (not x86-64): the scalar loop only.
 template <bool Friction>
 void pair_forces_avx2(const PairForceArgs& a, long begin, long end) {
   pair_forces_scalar<Friction>(a, begin, end);
 }
+template <bool Friction>
+void pair_forces_avx512(const PairForceArgs& a, long begin, long end) {
+  pair_forces_scalar<Friction>(a, begin, end);
+}
 template void pair_forces_avx2<true>(const PairForceArgs&, long, long);
 template void pair_forces_avx2<false>(const PairForceArgs&, long, long);
+template void pair_forces_avx512<true>(const PairForceArgs&, long, long);
+template void pair_forces_avx512<false>(const PairForceArgs&, long, long);
+// Never chosen there (cpu_has_avx512() is false); defined so that the engine links.
+template <bool PlateFriction, bool FinishPendingKick>
+double kick_drift_avx512(const KickDriftArgs&, long, long, long) {
+  throw std::logic_error("kick_drift_avx512 called in a build without the AVX-512 files");
+}
+template double kick_drift_avx512<false, false>(const KickDriftArgs&, long, long, long);
+template double kick_drift_avx512<false, true>(const KickDriftArgs&, long, long, long);
+template double kick_drift_avx512<true, false>(const KickDriftArgs&, long, long, long);
+template double kick_drift_avx512<true, true>(const KickDriftArgs&, long, long, long);
 #endif
 
 bool cpu_has_avx2() {
@@ -85,8 +104,17 @@ bool cpu_has_avx2() {
 #endif
 }
 
+bool cpu_has_avx512() {
+#if DRAGSIM_AVX2_KERNEL
+  return __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512dq") && __builtin_cpu_supports("bmi2");
+#else
+  return false;
+#endif
+}
+
 PairKernel resolve_pair_kernel(PairKernel requested) {
   if (requested == PairKernel::scalar) return PairKernel::scalar;
+  if (requested != PairKernel::avx2 && cpu_has_avx512()) return PairKernel::avx512;
   return cpu_has_avx2() ? PairKernel::avx2 : PairKernel::scalar;
 }
 
@@ -94,8 +122,16 @@ const char* pair_kernel_name(PairKernel kernel) {
   switch (kernel) {
     case PairKernel::scalar: return "scalar";
     case PairKernel::avx2: return "avx2";
+    case PairKernel::avx512: return "avx512";
     default: return "automatic";
   }
+}
+
+PairKernel parse_pair_kernel(const char* name) {
+  for (PairKernel k : {PairKernel::automatic, PairKernel::scalar, PairKernel::avx2, PairKernel::avx512})
+    if (std::strcmp(name, pair_kernel_name(k)) == 0) return k;
+  throw std::invalid_argument(std::string("unknown pair kernel '") + name +
+                              "' (expected automatic, scalar, avx2 or avx512)");
 }
 
 }  // namespace dragsim

@@ -1,15 +1,15 @@
 // The pair force loop: linear spring-dashpot normal force and the Cundall-Strack tangential
 // spring, for a range of candidate pairs, into per-pair buffers in canonical pair order.
-// Two implementations with the same IEEE operations in the same order, so their results
-// are bitwise equal: a scalar loop, and an AVX2 loop that computes four pairs per
-// instruction (no FMA, sqrt and division are correctly rounded in both). The AVX2 loop is
-// chosen at run time where the CPU has it; tests compare the two.
+// Three implementations with the same IEEE operations in the same order, so their results
+// are bitwise equal: a scalar loop, an AVX2 loop that computes four pairs per instruction
+// and an AVX-512 loop that computes eight (no FMA; sqrt and division are correctly rounded
+// in all). The widest loop the CPU has is chosen at run time; tests compare them.
 #pragma once
 #include <cstdint>
 
 namespace dragsim {
 
-enum class PairKernel : std::uint8_t { automatic, scalar, avx2 };
+enum class PairKernel : std::uint8_t { automatic, scalar, avx2, avx512 };
 
 struct PairForceArgs {
   const double *x, *y, *vx, *vy, *omega, *radius;  // bodies
@@ -23,14 +23,20 @@ struct PairForceArgs {
 
 // Pairs [begin, end). Friction = false never reads or writes spring and ft.
 // Invariant both rely on: a pair that is apart holds +0 in spring, fx, fy and ft (set when it
-// parts, and at every list rebuild). The scalar loop leaves such pairs alone; the AVX2 loop
-// rewrites them with +0 when they share a vector with a touching pair.
+// parts, and at every list rebuild). The scalar loop leaves such pairs alone; the vector
+// loops rewrite them with +0 when they share a vector with a touching pair.
 template <bool Friction> void pair_forces_scalar(const PairForceArgs& a, long begin, long end);
 template <bool Friction> void pair_forces_avx2(const PairForceArgs& a, long begin, long end);
+template <bool Friction> void pair_forces_avx512(const PairForceArgs& a, long begin, long end);
 
 bool cpu_has_avx2();
-// automatic -> avx2 where the CPU has it, else scalar; avx2 on a CPU without it -> scalar.
+bool cpu_has_avx512();  // AVX-512 F and DQ, and BMI2 (the loop's flag update)
+// automatic -> the widest loop the CPU has; a loop the CPU lacks -> the widest it has
+// below it (avx512 -> avx2 -> scalar).
 PairKernel resolve_pair_kernel(PairKernel requested);
+// "scalar", "avx2", "avx512" (as pair_kernel_name writes them); anything else throws
+// std::invalid_argument naming the accepted values.
+PairKernel parse_pair_kernel(const char* name);
 const char* pair_kernel_name(PairKernel kernel);
 
 }  // namespace dragsim

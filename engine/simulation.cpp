@@ -241,10 +241,11 @@ void Simulation::evaluate_pair_forces() {
   const std::uint32_t* first = contacts_.first.data();
   const long begin = std::lower_bound(first, first + pairs, static_cast<std::uint32_t>(bodies.begin)) - first;
   const long end = std::lower_bound(first, first + pairs, static_cast<std::uint32_t>(bodies.end)) - first;
-  if (kernel_ == PairKernel::avx2)
-    pair_forces_avx2<Friction>(a, begin, end);
-  else
-    pair_forces_scalar<Friction>(a, begin, end);
+  switch (kernel_) {
+    case PairKernel::avx512: pair_forces_avx512<Friction>(a, begin, end); break;
+    case PairKernel::avx2: pair_forces_avx2<Friction>(a, begin, end); break;
+    default: pair_forces_scalar<Friction>(a, begin, end);
+  }
   if (in_step_lists_) {
     // This thread's changed pairs, while their flags are in its cache (a scan of all flags
     // by one thread after the step would pull the other threads' flags across).
@@ -457,7 +458,13 @@ bool Simulation::kick_drift() {
   const long first_grain = has_tracer_ ? 1 : 0;
   double fastest = 0.0;  // the grains' largest v^2 in this drift
   const Share share = own_share();
-  for (long i = share.begin; i < share.end; ++i) {
+  if (kernel_ == PairKernel::avx512 && kick_factors_.size() <= static_cast<std::size_t>(kMaxVectorKickClasses)) {
+    const KickDriftArgs args{b.x.data(), b.y.data(), b.vx.data(), b.vy.data(), b.omega.data(),
+                             b.fx.data(), b.fy.data(), b.torque.data(), b.image_x.data(), b.image_y.data(),
+                             kind, factors, static_cast<int>(kick_factors_.size()), h, dt, lx, ly, plate_dv, periodic_y};
+    fastest = kick_drift_avx512<PlateFriction, FinishPendingKick>(args, share.begin, share.end, first_grain);
+  } else {
+    for (long i = share.begin; i < share.end; ++i) {
     const KickFactors& f = factors[kind[i]];
     if (FinishPendingKick) kick_body<PlateFriction>(b, i, h, plate_dv, f);
     kick_body<PlateFriction>(b, i, h, plate_dv, f);
@@ -473,6 +480,7 @@ bool Simulation::kick_drift() {
     }
     b.y[i] = y;
     if (i >= first_grain) fastest = std::max(fastest, vx * vx + vy * vy);
+    }
   }
   // Two grains closing by half the skin each could touch; so could the tracer closing by
   // its skin less a grain's half skin. Each thread votes for its own bodies (the tracer's

@@ -7,6 +7,7 @@
 
 #include "engine/bodies.hpp"
 #include "engine/contact_list.hpp"
+#include "engine/kick_drift.hpp"
 #include "engine/model.hpp"
 #include "engine/pair_forces.hpp"
 #include "engine/thread_shares.hpp"
@@ -37,12 +38,6 @@ struct EngineState {
   std::vector<TangentialSpring> springs;
   std::vector<ExternalForce> external;  // the constant forces included in bodies.fx/fy
   double tracer_contact_x = 0.0, tracer_contact_y = 0.0;
-};
-
-// The half-kick's constants of a body: v += h f inv_mass; rolling resistance over h
-// exactly, omega <- omega spin_decay + torque spin_gain; mass for the plate's force.
-struct KickFactors {
-  double inv_mass, mass, spin_decay, spin_gain;
 };
 
 // Wall ids in contact changes (bodies use their own ids).
@@ -109,7 +104,7 @@ class Simulation {
   // bits do not depend on the split. Balancing is off until set_load_balancing(true).
   void fix_thread_shares(const std::vector<long>& cuts);
   const std::vector<long>& thread_share_cuts() const { return shares_.cuts(); }
-  // The pair loop's implementation (bitwise equal results; automatic picks AVX2 if present).
+  // The pair loop's implementation (bitwise equal results; automatic picks the widest the CPU has).
   void set_pair_kernel(PairKernel kernel) { kernel_ = resolve_pair_kernel(kernel); }
   PairKernel pair_kernel() const { return kernel_; }
 

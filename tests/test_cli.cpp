@@ -176,7 +176,7 @@ TEST_F(CliRun, SummaryHasDocumentedFields) {
   EXPECT_NEAR(s.at("effective_restitution").at("small_small").get<double>(), 0.140, 1e-3);
 
   const std::string kernel = s.at("pair_kernel").get<std::string>();
-  EXPECT_TRUE(kernel == "avx2" || kernel == "scalar") << kernel;
+  EXPECT_TRUE(kernel == "avx512" || kernel == "avx2" || kernel == "scalar") << kernel;
   EXPECT_GT(s.at("ns_per_particle_step").get<double>(), 0.0);
   const Json& m = s.at("memory");
   EXPECT_GT(m.at("rss_bytes").get<double>(), 0.0);

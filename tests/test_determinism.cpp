@@ -200,22 +200,33 @@ TEST(Determinism, RestoredEngineReportsTheSameContactChanges) {
   std::printf("contact changes compared: %ld (walls %ld)\n", changes, wall_changes);
 }
 
-// The AVX2 pair loop performs the scalar loop's IEEE operations lane by lane, so the two
-// must agree to the bit: states, contact changes and the per-pair forces of force chains,
-// step by step, in every CI scene and with the normal force clipped.
+// The vector kernels present on this CPU (AVX2: the pair loop; AVX-512: the pair loop and
+// the kick-drift), each of which must be bitwise the scalar loops.
+std::vector<PairKernel> vector_kernels() {
+  std::vector<PairKernel> kernels;
+  if (cpu_has_avx2()) kernels.push_back(PairKernel::avx2);
+  if (cpu_has_avx512()) kernels.push_back(PairKernel::avx512);
+  return kernels;
+}
+
+// The vector loops perform the scalar loops' IEEE operations lane by lane, so they must
+// agree to the bit: states, contact changes and the per-pair forces of force chains, step
+// by step, in every CI scene and with the normal force clipped.
 TEST(Determinism, VectorPairLoopIsBitwiseTheScalarLoop) {
-  if (!cpu_has_avx2()) GTEST_SKIP() << "this CPU has no AVX2: only the scalar pair loop runs here";
+  if (vector_kernels().empty()) GTEST_SKIP() << "this CPU has no AVX2: only the scalar loops run here";
   std::vector<std::pair<std::string, std::vector<std::string>>> scenes;
   for (const CiScene& scene : ci_scenes()) scenes.push_back({scene.name, scene.overrides});
   scenes.push_back({"clipped normal force", {"contact.clip_normal=true"}});
-  for (const auto& [name, overrides] : scenes) {
+  for (const PairKernel kernel : vector_kernels())
+  for (const auto& [scene_name, overrides] : scenes) {
+    const std::string name = scene_name + " (" + pair_kernel_name(kernel) + ")";
     const Scenario s = ci_scenario(overrides);
     const SceneSetup setup = build_scene(s, "");
     Simulation scalar(s.model(), setup.bodies, setup.has_tracer, 1);
     Simulation vector(s.model(), setup.bodies, setup.has_tracer, 2);
     scalar.set_pair_kernel(PairKernel::scalar);
-    vector.set_pair_kernel(PairKernel::avx2);
-    ASSERT_EQ(vector.pair_kernel(), PairKernel::avx2);
+    vector.set_pair_kernel(kernel);
+    ASSERT_EQ(vector.pair_kernel(), kernel);
     std::vector<ContactChange> a, b;
     std::vector<ChainContact> ca, cb;
     long changes = 0;
@@ -245,7 +256,9 @@ TEST(Determinism, VectorPairLoopIsBitwiseTheScalarLoop) {
 // (no normal: pushed along +x), pairs across the periodic seams in x and y, a grain alone,
 // and pair counts that leave a scalar tail.
 TEST(Determinism, VectorPairLoopCornerCasesMatchTheScalarLoop) {
-  if (!cpu_has_avx2()) GTEST_SKIP() << "this CPU has no AVX2: only the scalar pair loop runs here";
+  if (vector_kernels().empty()) GTEST_SKIP() << "this CPU has no AVX2: only the scalar loops run here";
+  for (const PairKernel kernel : vector_kernels()) {
+  SCOPED_TRACE(pair_kernel_name(kernel));
   Model m;
   m.box_x = 20;
   m.box_y = 20;
@@ -268,7 +281,7 @@ TEST(Determinism, VectorPairLoopCornerCasesMatchTheScalarLoop) {
   }
   Simulation scalar(m, b, false, 1), vector(m, b, false, 1);
   scalar.set_pair_kernel(PairKernel::scalar);
-  vector.set_pair_kernel(PairKernel::avx2);
+  vector.set_pair_kernel(kernel);
   EXPECT_GE(scalar.touching_pairs(), 4);
   for (int k = 1; k <= 3000; ++k) {
     scalar.step();
@@ -276,6 +289,69 @@ TEST(Determinism, VectorPairLoopCornerCasesMatchTheScalarLoop) {
     ASSERT_EQ(scalar.state_digest(), vector.state_digest()) << "step " << k;
   }
   EXPECT_TRUE(std::isfinite(vector.kinetic_energy()));
+  }
+}
+
+// Corner cases of the AVX-512 kick-drift: bodies crossing both periodic seams in both
+// directions (the image counters), plate friction that stops slow bodies and slows fast
+// ones, a tracer whose velocity is prescribed (inv_mass 0: the plate skips it) at body 0
+// (not a grain: left out of the fastest speed), body counts that leave a scalar tail, the
+// steps split with kick_pending and with two and three threads; and a scene with more kick
+// classes than the vector loop holds (it falls back to the scalar loop).
+TEST(Determinism, VectorKickDriftCornerCasesMatchTheScalarLoop) {
+  if (!cpu_has_avx512()) GTEST_SKIP() << "this CPU has no AVX-512: the kick-drift runs scalar here";
+  for (const int polydisperse : {0, 1}) {
+    for (const double plate : {0.0, 0.3}) {
+      SCOPED_TRACE("plate mu " + std::to_string(plate) + (polydisperse ? ", 20 kick classes" : ", 3 kick classes"));
+      Model m;
+      m.box_x = 30;
+      m.box_y = 30;
+      m.y_boundary = YBoundary::periodic;
+      m.plate_friction = plate;
+      m.tracer_drive = TracerDrive::velocity;
+      m.tracer_velocity = 0.4;
+      m.dt = 0.02;       // 60 time units in 3000 steps: grains at 0.25 cross the seams
+      m.gravity = 0.01;  // mu g = 0.003: grains slower than about 0.18 come to rest
+      Bodies b;
+      b.add(15.0, 15.0, 3.0, 9.0);  // the tracer, pulled along -x at 0.4: it crosses x = 0
+      for (int k = 0; k < 140; ++k) {  // a loose lattice: 8 x 18 sites, 4 left out (a tail)
+        const double d = polydisperse ? 0.8 + 0.02 * (k % 20) : (k % 3 ? 1.0 : 1.4);
+        b.add(1.0 + 1.7 * (k % 18), 1.0 + 3.6 * (k / 18), d, d * d);
+        b.vx.back() = 0.05 * ((k * 7) % 11 - 5);   // some fast, some below mu g dt / 2
+        b.vy.back() = 0.04 * ((k * 5) % 13 - 6);
+        b.omega.back() = 0.01 * (k % 7);
+      }
+      const long n = static_cast<long>(b.size());
+      Simulation scalar(m, b, true, 1), vector(m, b, true, 2);
+      scalar.set_pair_kernel(PairKernel::scalar);
+      vector.set_pair_kernel(PairKernel::avx512);
+      long wraps = 0;
+      std::vector<std::int32_t> last_x(static_cast<std::size_t>(n), 0), last_y(static_cast<std::size_t>(n), 0);
+      for (int k = 1; k <= 3000; ++k) {
+        if (k == 1000) vector.set_threads(3);
+        if (k % 7 == 0) {
+          scalar.advance(3, StepEnd::kick_pending);
+          vector.advance(3, StepEnd::kick_pending);
+        }
+        scalar.step();
+        vector.step();
+        ASSERT_EQ(scalar.state_digest(), vector.state_digest()) << "step " << k;
+        const Bodies& now = vector.bodies();
+        for (long i = 0; i < n; ++i) {
+          const auto u = static_cast<std::size_t>(i);
+          wraps += (now.image_x[u] != last_x[u]) + (now.image_y[u] != last_y[u]);
+          last_x[u] = now.image_x[u];
+          last_y[u] = now.image_y[u];
+        }
+      }
+      EXPECT_GT(wraps, 20) << "bodies must cross the periodic seams";
+      if (plate > 0.0) {
+        long resting = 0;
+        for (long i = 1; i < n; ++i) resting += vector.bodies().vx[static_cast<std::size_t>(i)] == 0.0;
+        EXPECT_GT(resting, 10) << "the plate must stop some grains";
+      }
+    }
+  }
 }
 
 // Wall contacts too: grains thrown at both walls (four blocks of 64 bodies, so that every

@@ -2,7 +2,7 @@
 // list's shape (candidate pairs and touching pairs per body, rebuilds), and the digest, so
 // that a kernel change can be timed and checked for identical bits in one run.
 // DRAGSIM_BALANCE=0 keeps the threads' shares equal (no load balancing).
-//   [DRAGSIM_PAIR_KERNEL=scalar] [DRAGSIM_BALANCE=0] dragsim_step_profile SCENARIO.toml [INITIAL|-] [steps] [threads]
+//   [DRAGSIM_PAIR_KERNEL=scalar|avx2|avx512] [DRAGSIM_BALANCE=0] dragsim_step_profile SCENARIO.toml [INITIAL|-] [steps] [threads]
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
@@ -27,8 +27,8 @@ int main(int argc, char** argv) {
   const int threads = argc > 4 ? std::atoi(argv[4]) : 1;
   SceneSetup setup = build_scene(scenario, initial);
   Simulation sim(scenario.model(), std::move(setup.bodies), setup.has_tracer, threads);
-  const char* kernel = std::getenv("DRAGSIM_PAIR_KERNEL");  // scalar | avx2 (default: automatic)
-  if (kernel && std::string(kernel) == "scalar") sim.set_pair_kernel(PairKernel::scalar);
+  const char* kernel = std::getenv("DRAGSIM_PAIR_KERNEL");  // scalar | avx2 | avx512 (default: automatic)
+  if (kernel) sim.set_pair_kernel(parse_pair_kernel(kernel));
   const char* balance = std::getenv("DRAGSIM_BALANCE");
   if (balance && std::string(balance) == "0") sim.set_load_balancing(false);
   sim.run(100);  // warm caches and the first rebuilds

@@ -1,0 +1,37 @@
+// The step's first body loop (kick, kick, drift) on eight bodies per instruction. The
+// vector loop performs kick_body's and the drift's IEEE operations lane by lane in the same
+// order, so its bits are the scalar loop's (engine/simulation.cpp); a test compares the two
+// step by step. Chosen with the AVX-512 pair loop (PairKernel::avx512).
+#pragma once
+#include <cstdint>
+
+namespace dragsim {
+
+// The half-kick's constants of a body: v += h f inv_mass; rolling resistance over h
+// exactly, omega <- omega spin_decay + torque spin_gain; mass for the plate's force.
+struct KickFactors {
+  double inv_mass, mass, spin_decay, spin_gain;
+};
+
+struct KickDriftArgs {
+  double *x, *y, *vx, *vy, *omega;
+  const double *fx, *fy, *torque;
+  std::int32_t *image_x, *image_y;
+  const std::uint32_t* kick_class;  // each body's index into factors
+  const KickFactors* factors;       // `classes` of them, at most kMaxVectorKickClasses
+  int classes;
+  double h, dt, lx, ly, plate_dv;   // plate_dv = mu g h
+  bool periodic_y;
+};
+
+// The vector loop looks the factors up in registers: scenes with more distinct bodies (a
+// polydisperse packing) take the scalar loop.
+constexpr int kMaxVectorKickClasses = 8;
+
+// Bodies [begin, end): a pending second half-kick first when FinishPendingKick, the first
+// half-kick, the drift with periodic wrapping. Returns the largest v^2 over the bodies
+// from first_grain on (0 if none); max is exact in any order.
+template <bool PlateFriction, bool FinishPendingKick>
+double kick_drift_avx512(const KickDriftArgs& a, long begin, long end, long first_grain);
+
+}  // namespace dragsim

@@ -1,0 +1,139 @@
+// The AVX-512 kick-drift loop (engine/kick_drift.hpp). This file alone is compiled with
+// -mavx512f -mavx512dq (and -mno-fma: every lane rounds as the scalar loop does). It uses
+// no inline function from a shared header, so no AVX-512 copy of one can be linked into
+// scalar code; the scalar tail is written out here for the same reason.
+#include <immintrin.h>
+
+#include <cmath>
+
+#include "engine/kick_drift.hpp"
+
+namespace dragsim {
+
+namespace {
+
+struct Factors {
+  __m512d inv_mass, spin_decay, spin_gain;  // the plate's x-force, which needs the mass, is not kept here
+};
+
+// kick_body (engine/simulation.cpp) on eight bodies: rolling resistance exactly, the
+// translational kick, then MODEL.md's plate-friction rule for the bodies that move.
+template <bool PlateFriction>
+inline void kick8(__m512d& omega, __m512d& vx, __m512d& vy, __m512d fx, __m512d fy, __m512d torque,
+                  const Factors& f, __m512d h, __m512d plate_dv) {
+  omega = _mm512_add_pd(_mm512_mul_pd(omega, f.spin_decay), _mm512_mul_pd(torque, f.spin_gain));
+  vx = _mm512_add_pd(vx, _mm512_mul_pd(_mm512_mul_pd(h, fx), f.inv_mass));
+  vy = _mm512_add_pd(vy, _mm512_mul_pd(_mm512_mul_pd(h, fy), f.inv_mass));
+  if (PlateFriction) {
+    const __mmask8 moves = _mm512_cmp_pd_mask(f.inv_mass, _mm512_setzero_pd(), _CMP_NEQ_UQ);
+    const __m512d speed = _mm512_sqrt_pd(_mm512_add_pd(_mm512_mul_pd(vx, vx), _mm512_mul_pd(vy, vy)));
+    const __mmask8 stops = moves & _mm512_cmp_pd_mask(speed, plate_dv, _CMP_LE_OQ);
+    const __mmask8 slides = moves & static_cast<__mmask8>(~stops);
+    const __m512d scale = _mm512_maskz_div_pd(slides, plate_dv, speed);
+    vx = _mm512_mask_sub_pd(_mm512_mask_mov_pd(vx, stops, _mm512_setzero_pd()), slides, vx, _mm512_mul_pd(scale, vx));
+    vy = _mm512_mask_sub_pd(_mm512_mask_mov_pd(vy, stops, _mm512_setzero_pd()), slides, vy, _mm512_mul_pd(scale, vy));
+  }
+}
+
+// The scalar loop's kick_body, for the tail of fewer than eight bodies.
+template <bool PlateFriction>
+inline void kick1(double& omega, double& vx, double& vy, double fx, double fy, double torque, const KickFactors& f,
+                  double h, double plate_dv) {
+  omega = omega * f.spin_decay + torque * f.spin_gain;
+  vx = vx + h * fx * f.inv_mass;
+  vy = vy + h * fy * f.inv_mass;
+  if (PlateFriction && f.inv_mass != 0.0) {
+    const double speed = std::sqrt(vx * vx + vy * vy);
+    if (speed <= plate_dv) {
+      vx = 0.0;
+      vy = 0.0;
+    } else {
+      const double scale = plate_dv / speed;
+      vx -= scale * vx;
+      vy -= scale * vy;
+    }
+  }
+}
+
+inline void wrap1(double& p, std::int32_t& image, double box) {
+  if (p >= box) { p -= box; ++image; }
+  else if (p < 0.0) { p += box; --image; }
+}
+
+// p wrapped into [0, box) as wrap1 does it; the (rare) image changes are written one by one.
+inline __m512d wrap8(__m512d p, std::int32_t* image, __m512d box) {
+  const __mmask8 above = _mm512_cmp_pd_mask(p, box, _CMP_GE_OQ);
+  const __mmask8 below = _mm512_cmp_pd_mask(p, _mm512_setzero_pd(), _CMP_LT_OQ);
+  if ((above | below) == 0) return p;
+  p = _mm512_mask_add_pd(_mm512_mask_sub_pd(p, above, p, box), below, p, box);
+  for (int q = 0; q < 8; ++q) image[q] += ((above >> q) & 1) - ((below >> q) & 1);
+  return p;
+}
+
+}  // namespace
+
+template <bool PlateFriction, bool FinishPendingKick>
+double kick_drift_avx512(const KickDriftArgs& a, long begin, long end, long first_grain) {
+  // One register per factor, indexed by class: a permute instead of a load per body.
+  alignas(64) double table[3][kMaxVectorKickClasses] = {};  // classes past the last are never indexed
+  for (int c = 0; c < a.classes && c < kMaxVectorKickClasses; ++c) {
+    table[0][c] = a.factors[c].inv_mass;
+    table[1][c] = a.factors[c].spin_decay;
+    table[2][c] = a.factors[c].spin_gain;
+  }
+  const __m512d inv_mass_of = _mm512_load_pd(table[0]), spin_decay_of = _mm512_load_pd(table[1]);
+  const __m512d spin_gain_of = _mm512_load_pd(table[2]);
+  const __m512d h = _mm512_set1_pd(a.h), dt = _mm512_set1_pd(a.dt), plate_dv = _mm512_set1_pd(a.plate_dv);
+  const __m512d lx = _mm512_set1_pd(a.lx), ly = _mm512_set1_pd(a.ly);
+  __m512d fastest8 = _mm512_setzero_pd();
+  long i = begin;
+  for (; i + 8 <= end; i += 8) {
+    const __m512i kind = _mm512_cvtepu32_epi64(_mm256_loadu_si256(reinterpret_cast<const __m256i*>(a.kick_class + i)));
+    const Factors f{_mm512_permutexvar_pd(kind, inv_mass_of), _mm512_permutexvar_pd(kind, spin_decay_of),
+                    _mm512_permutexvar_pd(kind, spin_gain_of)};
+    const __m512d fx = _mm512_loadu_pd(a.fx + i), fy = _mm512_loadu_pd(a.fy + i), torque = _mm512_loadu_pd(a.torque + i);
+    __m512d omega = _mm512_loadu_pd(a.omega + i), vx = _mm512_loadu_pd(a.vx + i), vy = _mm512_loadu_pd(a.vy + i);
+    if (FinishPendingKick) kick8<PlateFriction>(omega, vx, vy, fx, fy, torque, f, h, plate_dv);
+    kick8<PlateFriction>(omega, vx, vy, fx, fy, torque, f, h, plate_dv);
+    _mm512_storeu_pd(a.omega + i, omega);
+    _mm512_storeu_pd(a.vx + i, vx);
+    _mm512_storeu_pd(a.vy + i, vy);
+    _mm512_storeu_pd(a.x + i, wrap8(_mm512_add_pd(_mm512_loadu_pd(a.x + i), _mm512_mul_pd(dt, vx)), a.image_x + i, lx));
+    __m512d y = _mm512_add_pd(_mm512_loadu_pd(a.y + i), _mm512_mul_pd(dt, vy));
+    if (a.periodic_y) y = wrap8(y, a.image_y + i, ly);
+    _mm512_storeu_pd(a.y + i, y);
+    // std::max(fastest, v2) keeps fastest when v2 is NaN; so does max_pd(v2, fastest).
+    const __m512d v2 = _mm512_add_pd(_mm512_mul_pd(vx, vx), _mm512_mul_pd(vy, vy));
+    const __mmask8 grains = i >= first_grain ? 0xFF : static_cast<__mmask8>(0xFF << (first_grain - i));
+    fastest8 = _mm512_mask_max_pd(fastest8, grains, v2, fastest8);
+  }
+  alignas(64) double lanes[8];
+  _mm512_store_pd(lanes, fastest8);
+  double fastest = 0.0;
+  for (double v2 : lanes) fastest = fastest < v2 ? v2 : fastest;
+  for (; i < end; ++i) {
+    const KickFactors& f = a.factors[a.kick_class[i]];
+    double omega = a.omega[i], vx = a.vx[i], vy = a.vy[i];
+    if (FinishPendingKick) kick1<PlateFriction>(omega, vx, vy, a.fx[i], a.fy[i], a.torque[i], f, a.h, a.plate_dv);
+    kick1<PlateFriction>(omega, vx, vy, a.fx[i], a.fy[i], a.torque[i], f, a.h, a.plate_dv);
+    a.omega[i] = omega;
+    a.vx[i] = vx;
+    a.vy[i] = vy;
+    double x = a.x[i] + a.dt * vx;
+    wrap1(x, a.image_x[i], a.lx);
+    a.x[i] = x;
+    double y = a.y[i] + a.dt * vy;
+    if (a.periodic_y) wrap1(y, a.image_y[i], a.ly);
+    a.y[i] = y;
+    const double v2 = vx * vx + vy * vy;
+    if (i >= first_grain && fastest < v2) fastest = v2;  // std::max, written out (see the top)
+  }
+  return fastest;
+}
+
+template double kick_drift_avx512<false, false>(const KickDriftArgs&, long, long, long);
+template double kick_drift_avx512<false, true>(const KickDriftArgs&, long, long, long);
+template double kick_drift_avx512<true, false>(const KickDriftArgs&, long, long, long);
+template double kick_drift_avx512<true, true>(const KickDriftArgs&, long, long, long);
+
+}  // namespace dragsim
