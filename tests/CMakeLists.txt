@@ -68,3 +68,9 @@ if(DRAGSIM_PYTHON)
   set_tests_properties(PythonModuleImportsWithPathPython3 PROPERTIES ENVIRONMENT "PYTHONPATH=${CMAKE_BINARY_DIR}/python"
                        PASS_REGULAR_EXPRESSION "^${PROJECT_VERSION}")
 endif()
+
+# The vector loops are bitwise the scalar ones only without fused multiply-adds (they round
+# once where a multiply and an add round twice): none may appear anywhere in the engine.
+add_test(NAME EngineHasNoFusedMultiplyAdd
+         COMMAND sh -c "objdump -d '$<TARGET_FILE:dragsim_engine>' | grep -Ec '\\svfn?m(add|sub)' ; exit 0")
+set_tests_properties(EngineHasNoFusedMultiplyAdd PROPERTIES PASS_REGULAR_EXPRESSION "^0\n")
