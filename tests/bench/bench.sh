@@ -2,7 +2,8 @@
 # dragsim's benchmark: the drag scene of ../shared/peers/lammps/bench.sh (phi = 0.80,
 # frictional, 210 x 105, D = 10 tracer, F_ex = 0.2, dt = 0.002, 5000 steps), timed beside
 # LAMMPS in the same session, plus the full MODEL.md scene, a frictionless and a mu = 1e-3
-# scene, threads, output cost and marginal memory. Writes tests/bench/results/<date>.md.
+# scene, threads (and the parallel efficiency), output cost, marginal memory, the LAMMPS ratio
+# per core and the cost at up to 971k grains. Writes tests/bench/results/<date>.md.
 # Usage: tests/bench/bench.sh [steps]     (needs build/dragsim; installs lammps if missing)
 set -euo pipefail
 here=$(cd "$(dirname "$0")" && pwd)
@@ -61,20 +62,24 @@ pair_ratio() {  # extra arguments of run a, then of run b (each one word-split s
 # ns of the two-thread run. This VM's vCPUs are not always equal (one can run 1.5 to 2 times
 # slower for minutes), and an unpinned one-thread run lands on either, which makes a plain
 # one/two pair read anything from 1.5 to 2.2.
+# Also the parallel efficiency, the fair figure on unequal vCPUs: the two-thread throughput
+# over the sum of the one-thread throughputs on each core, (1/T2) / (1/T0 + 1/T1).
 thread_ratio() {
-  local best="" t b
+  local best="" t b t0 t1
   for cpu in 0 1; do
     t=$(PIN=$cpu scene_ns --threads 1)
+    if [ "$cpu" = 0 ]; then t0=$t; else t1=$t; fi
     if [ -z "$best" ] || awk "BEGIN {exit !($t < $best)}"; then best=$t; fi
   done
   b=$(scene_ns --threads 2)
-  awk "BEGIN {printf \"%.4f\", $best / $b}"
+  awk "BEGIN {printf \"%.4f:%.4f\", $best / $b, (1 / $b) / (1 / $t0 + 1 / $t1)}"
 }
 alternated_pairs() {
-  thread_ratios=(); output_ratios=()
+  thread_ratios=(); efficiencies=(); output_ratios=()
   for _ in $(seq "$pair_repeats"); do
     if command -v taskset >/dev/null && [ "$(nproc)" -ge 2 ]; then
-      thread_ratios+=("$(thread_ratio)")
+      local r; r=$(thread_ratio)
+      thread_ratios+=("${r%%:*}"); efficiencies+=("${r##*:}")
     else
       thread_ratios+=("$(pair_ratio "--threads 1" "--threads 2")")
     fi
@@ -82,6 +87,40 @@ alternated_pairs() {
   done
 }
 pair_repeats=${BENCH_PAIR_REPEATS:-7}
+# LAMMPS and dragsim (one thread) pinned to the same core, one after the other, on each
+# core in turn: the ratio per core, in the same minutes (a slow vCPU slows both codes, but
+# not alike: memory traffic hurts dragsim more). Prints "core lammps dragsim ratio" lines.
+per_core_ratios() {
+  for _ in $(seq "${BENCH_CORE_REPEATS:-3}"); do
+    for cpu in 0 1; do
+      local line l d
+      line=$(taskset -c "$cpu" bash "$root/../shared/peers/lammps/bench.sh" 1 "$work/lammps")
+      l=$(echo "$line" | sed -n 's/.*ns_per_particle_step=\([0-9.]*\).*/\1/p')
+      d=$(PIN=$cpu scene_ns --threads 1)
+      awk "BEGIN {printf \"%s %.1f %.2f %.2f\\n\", $cpu, $l, $d, $l / $d}"
+    done
+  done
+}
+# Flat in N: the bench packing tiled 1, 4, 16 and 64 times along x (15k to 971k grains),
+# one thread on core 0, events and checkpoints off, `big_steps` steps each, the sizes
+# alternated `BENCH_SIZE_REPEATS` times; prints "grains ns rss_bytes" lines.
+big_steps=${BENCH_BIG_STEPS:-500}
+size_runs() {
+  for k in 4 16 64; do
+    [ -f "$work/tile_$k.data" ] || /usr/bin/python3 "$here/tile_data.py" "$pack" "$work/tile_$k.data" "$k"
+  done
+  for _ in $(seq "${BENCH_SIZE_REPEATS:-2}"); do
+    for k in 1 4 16 64; do
+      local data=$pack
+      [ "$k" = 1 ] || data=$work/tile_$k.data
+      taskset -c 0 "$bin" run "$root/scenarios/bench/periodic_lammps.toml" --initial "$data" --out "$work/size.try" --force \
+        --quiet --steps "$big_steps" --threads 1 --set box.lx=$((210 * k)) --set output.events=false \
+        --set output.checkpoint_every=1000000000 >/dev/null 2>&1
+      echo "$(field "$work/size.try" "['particles']") $(field "$work/size.try" "['ns_per_particle_step']") $(field "$work/size.try" "['memory']['rss_bytes']")"
+      rm -rf "$work/size.try"
+    done
+  done
+}
 
 out="$here/results/$(date -u +%Y-%m-%dT%H%MZ).md"
 {
@@ -116,11 +155,46 @@ out="$here/results/$(date -u +%Y-%m-%dT%H%MZ).md"
   t1=$(ns periodic_lammps_T1); t2=$(ns periodic_lammps_T2); q=$(ns periodic_lammps_no_output)
   fr=$(ns periodic_frictionless)
   alternated_pairs
-  /usr/bin/python3 - "$lammps_ns" "$t1" "$t2" "$q" "$fr" "$work" "${thread_ratios[*]}" "${output_ratios[*]}" <<'PY'
+  cores=$(per_core_ratios | tr '\n' ';')
+  sizes=$(size_runs | tr '\n' ';')
+  /usr/bin/python3 - "$lammps_ns" "$t1" "$t2" "$q" "$fr" "$work" "${thread_ratios[*]}" "${output_ratios[*]}" \
+    "${efficiencies[*]:-}" "$cores" "$sizes" <<'PY'
 import json, statistics, sys
 lammps, t1, t2, quiet, fr = map(float, sys.argv[1:6]); work = sys.argv[6]
 pairs = [float(r) for r in sys.argv[7].split()]
 outputs = [float(r) for r in sys.argv[8].split()]
+efficiencies = [float(r) for r in sys.argv[9].split()]
+cores = [l.split() for l in sys.argv[10].split(";") if l.strip()]
+sizes = [l.split() for l in sys.argv[11].split(";") if l.strip()]
+print("- LAMMPS and dragsim (one thread) pinned to the same core, one right after the other:")
+print()
+print("| core | LAMMPS ns | dragsim ns | LAMMPS / dragsim |")
+print("|---|---|---|---|")
+for c, l, d, r in cores:
+    print(f"| {c} | {l} | {d} | **{r}x** |")
+for c in sorted({c for c, *_ in cores}):
+    rs = [float(r) for cc, _, _, r in cores if cc == c]
+    print(f"\n  core {c}: median {statistics.median(rs):.2f}x, lowest {min(rs):.2f}x over {len(rs)} pairs", end="")
+print("\n")
+if efficiencies:
+    print(f"- parallel efficiency, two-thread throughput over the sum of the one-thread throughputs pinned to each core: "
+          f"median {statistics.median(efficiencies):.3f} of {len(efficiencies)} alternated sets (all: {', '.join(f'{e:.3f}' for e in efficiencies)})")
+if sizes:
+    by_n = {}
+    for n, t, rss in sizes:
+        by_n.setdefault(int(n), []).append((float(t), int(rss)))
+    small = min(by_n)
+    base = min(t for t, _ in by_n[small])
+    print(f"- cost against N (the packing tiled along x, one thread on core 0, events off, fastest of {len(by_n[small])}):")
+    print()
+    print("| grains | ns/particle-step | against 15k | RSS MB |")
+    print("|---|---|---|---|")
+    for n in sorted(by_n):
+        t = min(t for t, _ in by_n[n]); rss = min(r for _, r in by_n[n])
+        print(f"| {n} | {t:.2f} | {t / base:.2f} | {rss / 1e6:.0f} |")
+    big = max(by_n)
+    marginal_big = (min(r for _, r in by_n[big]) - min(r for _, r in by_n[small])) / (big - small)
+    print(f"\n  marginal RSS between {small} and {big} grains (events off): {marginal_big:.0f} B per particle")
 big = json.load(open(f"{work}/memory_420x105/summary.json")); small = json.load(open(f"{work}/memory_105x105/summary.json"))
 marginal = (big["memory"]["rss_bytes"] - small["memory"]["rss_bytes"]) / (big["particles"] - small["particles"])
 engine = (big["memory"]["engine_bytes"] - small["memory"]["engine_bytes"]) / (big["particles"] - small["particles"])
