@@ -60,9 +60,10 @@ if(CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64" AND CMAKE_SIZEOF_VOID_P EQUAL 8
   set_source_files_properties(${CMAKE_SOURCE_DIR}/engine/pair_forces_avx2.cpp PROPERTIES
                               COMPILE_OPTIONS "-mavx2;-mno-fma;-Wno-psabi")
   set_source_files_properties(${CMAKE_SOURCE_DIR}/engine/pair_forces_avx512.cpp ${CMAKE_SOURCE_DIR}/engine/kick_drift_avx512.cpp PROPERTIES
-                              COMPILE_OPTIONS "-mavx512f;-mavx512dq;-mbmi2;-Wno-psabi;$<$<CXX_COMPILER_ID:GNU>:-mno-fma;-Wno-maybe-uninitialized>")
-# Clang's AVX-512F needs its FMA feature (-mno-fma switches AVX-512 off), so there the
-# project-wide -ffp-contract=off alone keeps multiplies and adds apart; ctest
+                              COMPILE_OPTIONS "-mavx512f;-mavx512dq;-mbmi2;-ffp-contract=off;-Wno-psabi;$<$<CXX_COMPILER_ID:GNU>:-Wno-maybe-uninitialized>")
+# -mno-fma cannot keep FMA out of AVX-512 code (GCC enables its FMA patterns with AVX-512F;
+# clang's AVX-512F needs its FMA feature, and -mno-fma switches AVX-512 off): only
+# -ffp-contract=off keeps multiplies and adds apart there, so these files repeat it; ctest
 # EngineHasNoFusedMultiplyAdd checks the library for FMA instructions. (GCC 12 warns that
 # _mm512_sqrt_pd's undefined pass-through operand is uninitialized.)
 else()

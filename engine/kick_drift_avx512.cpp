@@ -1,5 +1,6 @@
 // The AVX-512 kick-drift loop (engine/kick_drift.hpp). This file alone is compiled with
-// -mavx512f -mavx512dq (and -mno-fma: every lane rounds as the scalar loop does). It uses
+// -mavx512f -mavx512dq, and -ffp-contract=off: no fused multiply-add, so every lane rounds
+// as the scalar loop does (-mno-fma cannot do that with AVX-512; CMakeLists.txt). It uses
 // no inline function from a shared header, so no AVX-512 copy of one can be linked into
 // scalar code; the scalar tail is written out here for the same reason.
 #include <immintrin.h>

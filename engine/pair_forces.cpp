@@ -106,7 +106,9 @@ bool cpu_has_avx2() {
 
 bool cpu_has_avx512() {
 #if DRAGSIM_AVX2_KERNEL
-  return __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512dq") && __builtin_cpu_supports("bmi2");
+  // AVX2 too: the AVX-512 pair loop hands its last pairs to the AVX2 one.
+  return cpu_has_avx2() && __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512dq") &&
+         __builtin_cpu_supports("bmi2");
 #else
   return false;
 #endif

@@ -30,7 +30,7 @@ template <bool Friction> void pair_forces_avx2(const PairForceArgs& a, long begi
 template <bool Friction> void pair_forces_avx512(const PairForceArgs& a, long begin, long end);
 
 bool cpu_has_avx2();
-bool cpu_has_avx512();  // AVX-512 F and DQ, and BMI2 (the loop's flag update)
+bool cpu_has_avx512();  // AVX-512 F and DQ, BMI2 (the loop's flag update) and AVX2
 // automatic -> the widest loop the CPU has; a loop the CPU lacks -> the widest it has
 // below it (avx512 -> avx2 -> scalar).
 PairKernel resolve_pair_kernel(PairKernel requested);

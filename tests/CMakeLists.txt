@@ -72,5 +72,5 @@ endif()
 # The vector loops are bitwise the scalar ones only without fused multiply-adds (they round
 # once where a multiply and an add round twice): none may appear anywhere in the engine.
 add_test(NAME EngineHasNoFusedMultiplyAdd
-         COMMAND sh -c "objdump -d '$<TARGET_FILE:dragsim_engine>' | grep -Ec '\\svfn?m(add|sub)' ; exit 0")
+         COMMAND sh -c "objdump -d '$<TARGET_FILE:dragsim_engine>' | grep -Ec '[[:space:]]vfn?m(add|sub)' ; exit 0")
 set_tests_properties(EngineHasNoFusedMultiplyAdd PROPERTIES PASS_REGULAR_EXPRESSION "^0\n")

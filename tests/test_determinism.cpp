@@ -325,6 +325,7 @@ TEST(Determinism, VectorKickDriftCornerCasesMatchTheScalarLoop) {
       Simulation scalar(m, b, true, 1), vector(m, b, true, 2);
       scalar.set_pair_kernel(PairKernel::scalar);
       vector.set_pair_kernel(PairKernel::avx512);
+      ASSERT_EQ(vector.pair_kernel(), PairKernel::avx512);
       long wraps = 0;
       std::vector<std::int32_t> last_x(static_cast<std::size_t>(n), 0), last_y(static_cast<std::size_t>(n), 0);
       for (int k = 1; k <= 3000; ++k) {

@@ -1,0 +1,170 @@
+// The AVX-512 kick-drift against a scalar copy of the engine's loop (kick_body and the drift
+// in engine/simulation.cpp), on hand-made arrays: every array and the returned largest v^2
+// must be bitwise the same. The engine's own tests compare whole states; this one also sees
+// the returned speed, which only moves the Verlet-skin bound and so never shows in a state.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstring>
+#include <limits>
+#include <vector>
+
+#include "engine/kick_drift.hpp"
+#include "engine/pair_forces.hpp"
+
+using namespace dragsim;
+
+namespace {
+
+struct Arrays {
+  std::vector<double> x, y, vx, vy, omega, fx, fy, torque;
+  std::vector<std::int32_t> image_x, image_y;
+  std::vector<std::uint32_t> kind;
+};
+
+// Simulation::kick_drift's scalar loop, written out from engine/simulation.cpp.
+template <bool Plate, bool Finish>
+double scalar_kick_drift(Arrays& b, const std::vector<KickFactors>& factors, const KickDriftArgs& a, long begin, long end,
+                         long first_grain) {
+  auto kick = [&](long i, const KickFactors& f) {
+    b.omega[i] = b.omega[i] * f.spin_decay + b.torque[i] * f.spin_gain;
+    double vx = b.vx[i] + a.h * b.fx[i] * f.inv_mass;
+    double vy = b.vy[i] + a.h * b.fy[i] * f.inv_mass;
+    if (Plate && f.inv_mass != 0.0) {
+      const double speed = std::sqrt(vx * vx + vy * vy);
+      if (speed <= a.plate_dv) {
+        vx = 0.0;
+        vy = 0.0;
+      } else {
+        const double scale = a.plate_dv / speed;
+        vx -= scale * vx;
+        vy -= scale * vy;
+      }
+    }
+    b.vx[i] = vx;
+    b.vy[i] = vy;
+  };
+  double fastest = 0.0;
+  for (long i = begin; i < end; ++i) {
+    const KickFactors& f = factors[b.kind[i]];
+    if (Finish) kick(i, f);
+    kick(i, f);
+    const double vx = b.vx[i], vy = b.vy[i];
+    double x = b.x[i] + a.dt * vx;
+    if (x >= a.lx) { x -= a.lx; ++b.image_x[i]; }
+    else if (x < 0.0) { x += a.lx; --b.image_x[i]; }
+    b.x[i] = x;
+    double y = b.y[i] + a.dt * vy;
+    if (a.periodic_y) {
+      if (y >= a.ly) { y -= a.ly; ++b.image_y[i]; }
+      else if (y < 0.0) { y += a.ly; --b.image_y[i]; }
+    }
+    b.y[i] = y;
+    if (i >= first_grain) fastest = std::max(fastest, vx * vx + vy * vy);
+  }
+  return fastest;
+}
+
+KickDriftArgs args_for(Arrays& b, const std::vector<KickFactors>& factors, bool periodic_y, double plate_dv) {
+  return {b.x.data(), b.y.data(), b.vx.data(), b.vy.data(), b.omega.data(), b.fx.data(), b.fy.data(), b.torque.data(),
+          b.image_x.data(), b.image_y.data(), b.kind.data(), factors.data(), static_cast<int>(factors.size()),
+          0.01, 0.02, 10.0, 8.0, plate_dv, periodic_y};
+}
+
+bool same_bits(const std::vector<double>& a, const std::vector<double>& b) {
+  return a.size() == b.size() && std::memcmp(a.data(), b.data(), a.size() * sizeof(double)) == 0;
+}
+
+// 61 bodies with 8 classes (the most the registers hold; class 7 is a prescribed body with
+// inv_mass 0), positions on and across both seams (x == lx, x just below 0), speeds exactly
+// at the plate's stopping speed, a NaN force, and body 0 (the tracer) the fastest.
+Arrays make_bodies(std::vector<KickFactors>& factors, double plate_dv) {
+  factors.clear();
+  for (int c = 0; c < 8; ++c)
+    factors.push_back({c == 7 ? 0.0 : 1.0 / (1.0 + 0.3 * c), 1.0 + 0.3 * c, 0.9 - 0.05 * c, 0.003 * (c + 1)});
+  Arrays b;
+  const long n = 61;
+  for (long i = 0; i < n; ++i) {
+    b.x.push_back(i % 5 == 0 ? 10.0 : (i % 5 == 1 ? -1e-18 : 0.17 * i));  // 10.0 == lx: wraps to 0
+    b.y.push_back(i % 4 == 0 ? 7.9999 : 0.13 * i);
+    b.vx.push_back(0.5 * std::sin(1.3 * i));
+    b.vy.push_back(-0.4 * std::cos(0.7 * i));
+    b.omega.push_back(0.01 * i);
+    b.fx.push_back(3.0 * std::cos(2.1 * i));
+    b.fy.push_back(-2.0 * std::sin(0.9 * i));
+    b.torque.push_back(0.2 * std::sin(1.7 * i));
+    b.image_x.push_back(static_cast<std::int32_t>(i % 3) - 1);
+    b.image_y.push_back(0);
+    b.kind.push_back(static_cast<std::uint32_t>(i % 8));
+  }
+  b.vx[0] = 5.0;  // the tracer: faster than every grain, so a mask that counts it shows
+  b.kind[0] = 7;
+  for (long i : {9L, 17L, 33L}) {  // at rest with no force: speed 0 <= plate_dv
+    b.vx[i] = b.vy[i] = b.fx[i] = b.fy[i] = 0.0;
+  }
+  // Exactly the stopping speed after one half-kick with no force (speed == plate_dv).
+  b.vx[25] = plate_dv;
+  b.vy[25] = 0.0;
+  b.fx[25] = b.fy[25] = 0.0;
+  b.fx[41] = std::numeric_limits<double>::quiet_NaN();
+  return b;
+}
+
+template <bool Plate, bool Finish>
+void compare(long begin, long end, long first_grain, bool periodic_y) {
+  const double plate_dv = Plate ? 0.004 : 0.0;
+  std::vector<KickFactors> factors;
+  Arrays scalar = make_bodies(factors, plate_dv), vector = scalar;
+  const KickDriftArgs sa = args_for(scalar, factors, periodic_y, plate_dv);
+  const KickDriftArgs va = args_for(vector, factors, periodic_y, plate_dv);
+  const double want = scalar_kick_drift<Plate, Finish>(scalar, factors, sa, begin, end, first_grain);
+  const double got = kick_drift_avx512<Plate, Finish>(va, begin, end, first_grain);
+  std::uint64_t w, g;
+  std::memcpy(&w, &want, 8);
+  std::memcpy(&g, &got, 8);
+  EXPECT_EQ(w, g) << "largest v^2: " << want << " against " << got;
+  EXPECT_TRUE(same_bits(scalar.x, vector.x));
+  EXPECT_TRUE(same_bits(scalar.y, vector.y));
+  EXPECT_TRUE(same_bits(scalar.vx, vector.vx));
+  EXPECT_TRUE(same_bits(scalar.vy, vector.vy));
+  EXPECT_TRUE(same_bits(scalar.omega, vector.omega));
+  EXPECT_EQ(scalar.image_x, vector.image_x);
+  EXPECT_EQ(scalar.image_y, vector.image_y);
+}
+
+}  // namespace
+
+TEST(KickDrift, VectorLoopIsBitwiseTheScalarLoopOnHandMadeBodies) {
+  if (!cpu_has_avx512()) GTEST_SKIP() << "this CPU has no AVX-512: the kick-drift runs scalar here";
+  // Ranges: all (with the tracer left out of the speed), an odd start, tails of 1 to 7.
+  const long ranges[][3] = {{0, 61, 1}, {0, 61, 0}, {3, 61, 1}, {0, 9, 1}, {8, 15, 1}, {5, 6, 1}, {16, 16, 1}};
+  for (const auto& r : ranges)
+    for (const bool periodic_y : {false, true}) {
+      SCOPED_TRACE("bodies [" + std::to_string(r[0]) + ", " + std::to_string(r[1]) + "), first grain " +
+                   std::to_string(r[2]) + (periodic_y ? ", periodic y" : ", walls"));
+      compare<false, false>(r[0], r[1], r[2], periodic_y);
+      compare<false, true>(r[0], r[1], r[2], periodic_y);
+      compare<true, false>(r[0], r[1], r[2], periodic_y);
+      compare<true, true>(r[0], r[1], r[2], periodic_y);
+    }
+}
+
+// The hand-made bodies do reach the branches the comparison is about.
+TEST(KickDrift, HandMadeBodiesReachEveryBranch) {
+  std::vector<KickFactors> factors;
+  Arrays b = make_bodies(factors, 0.004);
+  const KickDriftArgs a = args_for(b, factors, true, 0.004);
+  const Arrays before = b;
+  const double fastest = scalar_kick_drift<true, false>(b, factors, a, 0, 61, 1);
+  long stopped = 0, wrapped_up = 0, wrapped_down = 0;
+  for (long i = 1; i < 61; ++i) {
+    stopped += b.vx[i] == 0.0 && b.vy[i] == 0.0 && factors[b.kind[i]].inv_mass != 0.0;
+    wrapped_up += b.image_x[i] > before.image_x[i];
+    wrapped_down += b.image_x[i] < before.image_x[i];
+  }
+  EXPECT_GE(stopped, 4) << "bodies at rest and the one at exactly the stopping speed stop";
+  EXPECT_GT(wrapped_up, 0);
+  EXPECT_GT(wrapped_down, 0);
+  EXPECT_TRUE(std::isnan(b.vx[41])) << "the NaN force reaches its body";
+  EXPECT_LT(fastest, 25.0) << "the tracer (v = 5) is not a grain";
+}
