@@ -60,21 +60,12 @@ void pair_forces_avx2(const PairForceArgs& a, long begin, long end) {
     const __m256d touch = _mm256_cmp_pd(r2, _mm256_mul_pd(reach, reach), _CMP_LT_OQ);
     const int now = _mm256_movemask_pd(touch);
     if (now == 0) {
-      // All four apart: as in the scalar loop, only pairs that just parted are written.
+      // All four apart: as in the scalar loop, only pairs that just parted are written, and
+      // last step's change flags cleared. That is rare, so the scalar loop does it (its
+      // arithmetic is this loop's, so it finds the same pairs apart).
       std::uint32_t was;
       std::memcpy(&was, a.touching + k, 4);
-      if (was == 0) continue;
-      for (long q = k; q < k + 4; ++q) {
-        if (a.touching[q] & 1u) {
-          a.fx[q] = 0.0;
-          a.fy[q] = 0.0;
-          if (Friction) {
-            a.ft[q] = 0.0;
-            a.spring[q] = 0.0;
-          }
-        }
-      }
-      update_flags(a.touching + k, 0);
+      if (was != 0) pair_forces_scalar<Friction>(a, k, k + 4);
       continue;
     }
     // Lanes that are apart compute garbage and are masked to +0 at the end, which is what

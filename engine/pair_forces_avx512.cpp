@@ -58,21 +58,12 @@ void pair_forces_avx512(const PairForceArgs& a, long begin, long end) {
     const __m512d r2 = _mm512_add_pd(_mm512_mul_pd(dx, dx), _mm512_mul_pd(dy, dy));
     const __mmask8 touch = _mm512_cmp_pd_mask(r2, _mm512_mul_pd(reach, reach), _CMP_LT_OQ);
     if (touch == 0) {
-      // All eight apart: as in the scalar loop, only pairs that just parted are written.
+      // All eight apart: as in the scalar loop, only pairs that just parted are written, and
+      // last step's change flags cleared. That is rare, so the scalar loop does it (its
+      // arithmetic is this loop's, so it finds the same pairs apart).
       std::uint64_t was;
       std::memcpy(&was, a.touching + k, 8);
-      if (was == 0) continue;
-      for (long q = k; q < k + 8; ++q) {
-        if (a.touching[q] & 1u) {
-          a.fx[q] = 0.0;
-          a.fy[q] = 0.0;
-          if (Friction) {
-            a.ft[q] = 0.0;
-            a.spring[q] = 0.0;
-          }
-        }
-      }
-      update_flags(a.touching + k, 0);
+      if (was != 0) pair_forces_scalar<Friction>(a, k, k + 8);
       continue;
     }
     // Lanes that are apart compute garbage and are set to +0 at the end, which is what the
