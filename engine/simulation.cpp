@@ -465,21 +465,21 @@ bool Simulation::kick_drift() {
     fastest = kick_drift_avx512<PlateFriction, FinishPendingKick>(args, share.begin, share.end, first_grain);
   } else {
     for (long i = share.begin; i < share.end; ++i) {
-    const KickFactors& f = factors[kind[i]];
-    if (FinishPendingKick) kick_body<PlateFriction>(b, i, h, plate_dv, f);
-    kick_body<PlateFriction>(b, i, h, plate_dv, f);
-    const double vx = b.vx[i], vy = b.vy[i];
-    double x = b.x[i] + dt * vx;
-    if (x >= lx) { x -= lx; ++b.image_x[i]; }
-    else if (x < 0.0) { x += lx; --b.image_x[i]; }
-    b.x[i] = x;
-    double y = b.y[i] + dt * vy;
-    if (periodic_y) {
-      if (y >= ly) { y -= ly; ++b.image_y[i]; }
-      else if (y < 0.0) { y += ly; --b.image_y[i]; }
-    }
-    b.y[i] = y;
-    if (i >= first_grain) fastest = std::max(fastest, vx * vx + vy * vy);
+      const KickFactors& f = factors[kind[i]];
+      if (FinishPendingKick) kick_body<PlateFriction>(b, i, h, plate_dv, f);
+      kick_body<PlateFriction>(b, i, h, plate_dv, f);
+      const double vx = b.vx[i], vy = b.vy[i];
+      double x = b.x[i] + dt * vx;
+      if (x >= lx) { x -= lx; ++b.image_x[i]; }
+      else if (x < 0.0) { x += lx; --b.image_x[i]; }
+      b.x[i] = x;
+      double y = b.y[i] + dt * vy;
+      if (periodic_y) {
+        if (y >= ly) { y -= ly; ++b.image_y[i]; }
+        else if (y < 0.0) { y += ly; --b.image_y[i]; }
+      }
+      b.y[i] = y;
+      if (i >= first_grain) fastest = std::max(fastest, vx * vx + vy * vy);
     }
   }
   // Two grains closing by half the skin each could touch; so could the tracer closing by

@@ -104,7 +104,8 @@ class Simulation {
   // bits do not depend on the split. Balancing is off until set_load_balancing(true).
   void fix_thread_shares(const std::vector<long>& cuts);
   const std::vector<long>& thread_share_cuts() const { return shares_.cuts(); }
-  // The pair loop's implementation (bitwise equal results; automatic picks the widest the CPU has).
+  // The vector kernel (bitwise equal results; automatic picks the widest the CPU has):
+  // avx2 is the pair loop's, avx512 both the pair loop's and the kick-drift's.
   void set_pair_kernel(PairKernel kernel) { kernel_ = resolve_pair_kernel(kernel); }
   PairKernel pair_kernel() const { return kernel_; }
 
