@@ -96,9 +96,12 @@ if os.path.exists(fitp):
     c = f["critical"]
     lines.append("")
     if isinstance(c, dict):
+        def pm(key, digits):  # the value and its bootstrap error, where the fit gave one
+            err = num(c.get(key + "_err"))
+            return f"{c[key]:.{digits}f}" + (f" +- {err:.{digits}f}" if err is not None else "")
         lines += ["| | this run | paper |", "|---|---|---|",
-                  f"| phi_c | {c['phi_c']:.4f} | 0.8437 |", f"| beta | {c['beta']:.3f} | 0.277 +- 0.028 |",
-                  f"| beta' | {c['beta_prime']:.3f} | 0.312 +- 0.027 |", ""]
+                  f"| phi_c | {pm('phi_c', 4)} | 0.8437 |", f"| beta | {pm('beta', 3)} | 0.277 +- 0.028 |",
+                  f"| beta' | {pm('beta_prime', 3)} | 0.312 +- 0.027 |", ""]
     else:
         lines += [f"Joint fit: {c}", ""]
 yrows = table("yield")
