@@ -18,6 +18,25 @@ namespace {
 inline __m512d gather(const double* base, const std::uint32_t* q) {
   return _mm512_set_pd(base[q[7]], base[q[6]], base[q[5]], base[q[4]], base[q[3]], base[q[2]], base[q[1]], base[q[0]]);
 }
+// The eight first bodies of a block of pairs. Pairs are sorted by their first body, which
+// therefore rises by a few bodies over eight pairs: when the eight lie within eight bodies in
+// a row, one load of those bodies and a permute replace eight loads (the same values).
+struct FirstLanes {
+  bool packed;          // the eight lie in [base, base + 8)
+  std::uint32_t base;
+  __m512i offset;       // lane q: first[q] - base
+};
+inline FirstLanes first_lanes(const std::uint32_t* q, long bodies) {
+  FirstLanes l{q[7] - q[0] < 8 && q[0] + 8L <= bodies, q[0], _mm512_setzero_si512()};
+  if (l.packed) {
+    const __m256i ids = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(q));
+    l.offset = _mm512_cvtepu32_epi64(_mm256_sub_epi32(ids, _mm256_set1_epi32(static_cast<int>(q[0]))));
+  }
+  return l;
+}
+inline __m512d gather_first(const double* base, const std::uint32_t* q, const FirstLanes& l) {
+  return l.packed ? _mm512_permutexvar_pd(l.offset, _mm512_loadu_pd(base + l.base)) : gather(base, q);
+}
 // d - box where d > box/2, d + box where d < -box/2: minimum_image() lane by lane.
 inline __m512d minimum_image8(__m512d d, __m512d half, __m512d neg_half, __m512d box) {
   d = _mm512_mask_sub_pd(d, _mm512_cmp_pd_mask(d, half, _CMP_GT_OQ), d, box);
@@ -50,10 +69,11 @@ void pair_forces_avx512(const PairForceArgs& a, long begin, long end) {
   for (; k + 8 <= end; k += 8) {
     const std::uint32_t* i = a.first + k;
     const std::uint32_t* j = a.second + k;
-    const __m512d dx = minimum_image8(_mm512_sub_pd(gather(a.x, i), gather(a.x, j)), half_x, neg_half_x, box_x);
-    __m512d dy = _mm512_sub_pd(gather(a.y, i), gather(a.y, j));
+    const FirstLanes fi = first_lanes(i, a.bodies);
+    const __m512d dx = minimum_image8(_mm512_sub_pd(gather_first(a.x, i, fi), gather(a.x, j)), half_x, neg_half_x, box_x);
+    __m512d dy = _mm512_sub_pd(gather_first(a.y, i, fi), gather(a.y, j));
     if (a.periodic_y) dy = minimum_image8(dy, half_y, neg_half_y, box_y);
-    const __m512d ri = gather(a.radius, i), rj = gather(a.radius, j);
+    const __m512d ri = gather_first(a.radius, i, fi), rj = gather(a.radius, j);
     const __m512d reach = _mm512_add_pd(ri, rj);
     const __m512d r2 = _mm512_add_pd(_mm512_mul_pd(dx, dx), _mm512_mul_pd(dy, dy));
     const __mmask8 touch = _mm512_cmp_pd_mask(r2, _mm512_mul_pd(reach, reach), _CMP_LT_OQ);
@@ -73,15 +93,15 @@ void pair_forces_avx512(const PairForceArgs& a, long begin, long end) {
     const __m512d nx = _mm512_mask_div_pd(one, has_normal, dx, r);
     const __m512d ny = _mm512_maskz_div_pd(has_normal, dy, r);
     const __m512d overlap = _mm512_sub_pd(reach, r);
-    const __m512d dvx = _mm512_sub_pd(gather(a.vx, i), gather(a.vx, j));
-    const __m512d dvy = _mm512_sub_pd(gather(a.vy, i), gather(a.vy, j));
+    const __m512d dvx = _mm512_sub_pd(gather_first(a.vx, i, fi), gather(a.vx, j));
+    const __m512d dvy = _mm512_sub_pd(gather_first(a.vy, i, fi), gather(a.vy, j));
     __m512d fn = _mm512_sub_pd(_mm512_mul_pd(kn, overlap),
                                _mm512_mul_pd(eta_n, _mm512_add_pd(_mm512_mul_pd(dvx, nx), _mm512_mul_pd(dvy, ny))));
     if (a.clip) fn = _mm512_mask_mov_pd(fn, _mm512_cmp_pd_mask(fn, zero, _CMP_LT_OQ), zero);
     __m512d fx = _mm512_mul_pd(fn, nx), fy = _mm512_mul_pd(fn, ny);
     if (Friction) {
       const __m512d tx = _mm512_xor_pd(ny, sign), ty = nx;
-      const __m512d spin = _mm512_add_pd(_mm512_mul_pd(ri, gather(a.omega, i)), _mm512_mul_pd(rj, gather(a.omega, j)));
+      const __m512d spin = _mm512_add_pd(_mm512_mul_pd(ri, gather_first(a.omega, i, fi)), _mm512_mul_pd(rj, gather(a.omega, j)));
       const __m512d slip = _mm512_sub_pd(_mm512_add_pd(_mm512_mul_pd(dvx, tx), _mm512_mul_pd(dvy, ty)), spin);
       __m512d xi = _mm512_add_pd(_mm512_loadu_pd(a.spring + k), _mm512_mul_pd(slip, dt));
       __m512d ft = _mm512_sub_pd(_mm512_mul_pd(neg_kt, xi), _mm512_mul_pd(eta_t, slip));

@@ -234,7 +234,8 @@ void Simulation::evaluate_pair_forces() {
                   contacts_.touching.data(), pair_fx_.data(), pair_fy_.data(), pair_ft_.data(),
                   model_.normal_stiffness, model_.normal_damping, model_.tangential_stiffness,
                   model_.tangential_damping, model_.grain_friction, model_.dt, model_.box_x, model_.box_y,
-                  model_.y_boundary == YBoundary::periodic, model_.clip_normal_force};
+                  model_.y_boundary == YBoundary::periodic, model_.clip_normal_force,
+                  static_cast<long>(b.size())};
   // The pairs whose first body is in this thread's share. Every pair is computed alone,
   // so any split gives the same bits; the barrier lets the gather read all of them.
   const Share bodies = own_share();

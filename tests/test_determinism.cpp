@@ -292,6 +292,37 @@ TEST(Determinism, VectorPairLoopCornerCasesMatchTheScalarLoop) {
   }
 }
 
+// The AVX-512 pair loop loads the first bodies of eight pairs in one go when they lie within
+// eight bodies in a row, and one by one otherwise: a chain of touching grains (pairs (k, k+1):
+// packed), then separate touching pairs (first ids two apart: spread), and pairs whose first
+// bodies are the last eight (the packed load would pass the end), against the scalar loop.
+TEST(Determinism, VectorPairLoopPackedAndSpreadFirstBodiesMatchTheScalarLoop) {
+  if (!cpu_has_avx512()) GTEST_SKIP() << "this CPU has no AVX-512";
+  Model m;
+  m.box_x = 200;
+  m.box_y = 40;
+  m.y_boundary = YBoundary::periodic;
+  m.rolling_resistance = 0.0;
+  Bodies b;
+  for (int k = 0; k < 40; ++k) b.add(2.0 + 0.95 * k, 5.0, 1.0, 1.0);  // a chain: packed
+  for (int k = 0; k < 60; ++k) b.add(50.0 + 2.5 * (k / 2) + 0.9 * (k % 2), 15.0 + 0.1 * (k % 2), 1.0, 1.0);  // pairs
+  for (int k = 0; k < 12; ++k) b.add(150.0 + 0.95 * k, 30.0, 1.0, 1.0);  // a chain at the end of the ids
+  for (std::size_t i = 0; i < b.size(); ++i) {
+    b.vx[i] = 0.01 * static_cast<double>(i % 5) - 0.02;
+    b.vy[i] = 0.005 * static_cast<double>(i % 3) - 0.005;
+    b.omega[i] = 0.002 * static_cast<double>(i % 7);
+  }
+  Simulation scalar(m, b, false, 1), vector(m, b, false, 1);
+  scalar.set_pair_kernel(PairKernel::scalar);
+  vector.set_pair_kernel(PairKernel::avx512);
+  EXPECT_GE(scalar.touching_pairs(), 60);
+  for (int k = 1; k <= 2000; ++k) {
+    scalar.step();
+    vector.step();
+    ASSERT_EQ(scalar.state_digest(), vector.state_digest()) << "step " << k;
+  }
+}
+
 // Corner cases of the AVX-512 kick-drift: bodies crossing both periodic seams in both
 // directions (the image counters), plate friction that stops slow bodies and slows fast
 // ones, a tracer whose velocity is prescribed (inv_mass 0: the plate skips it) at body 0
