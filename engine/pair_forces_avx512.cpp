@@ -1,9 +1,8 @@
 // The AVX-512 pair loop: eight pairs per instruction, with mask registers where the AVX2
 // loop blends. This file alone is compiled with -mavx512f -mavx512dq, and -ffp-contract=off:
 // no fused multiply-add, so every lane rounds exactly as pair_forces_scalar does (-mno-fma
-// cannot do that with AVX-512; CMakeLists.txt). It uses no
-// inline function from a shared header, so no AVX-512 copy of one can be linked into
-// scalar code.
+// cannot do that with AVX-512; CMakeLists.txt). It uses no inline function from a shared
+// header, so no AVX-512 copy of one can be linked into scalar code.
 #include <immintrin.h>
 
 #include <cstring>
