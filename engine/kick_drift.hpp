@@ -29,9 +29,10 @@ struct KickDriftArgs {
 // polydisperse packing) take the scalar loop.
 constexpr int kMaxVectorKickClasses = 8;
 
-// Bodies [begin, end): a pending second half-kick first when FinishPendingKick, the first
-// half-kick, the drift with periodic wrapping. Returns the largest v^2 over the bodies
-// from first_grain on (0 if none); max is exact in any order.
+// Bodies [begin, end), whole groups of eight (the caller's scalar loop takes the rest; a
+// range of another length throws std::invalid_argument): a pending second half-kick first
+// when FinishPendingKick, the first half-kick, the drift with periodic wrapping. Returns the
+// largest v^2 over the bodies from first_grain on (0 if none); max is exact in any order.
 template <bool PlateFriction, bool FinishPendingKick>
 double kick_drift_avx512(const KickDriftArgs& a, long begin, long end, long first_grain);
 

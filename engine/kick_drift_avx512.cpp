@@ -2,10 +2,10 @@
 // -mavx512f -mavx512dq, and -ffp-contract=off: no fused multiply-add, so every lane rounds
 // as the scalar loop does (-mno-fma cannot do that with AVX-512; CMakeLists.txt). It uses
 // no inline function from a shared header, so no AVX-512 copy of one can be linked into
-// scalar code; the scalar tail is written out here for the same reason.
+// scalar code.
 #include <immintrin.h>
 
-#include <cmath>
+#include <stdexcept>
 
 #include "engine/kick_drift.hpp"
 
@@ -36,32 +36,8 @@ inline void kick8(__m512d& omega, __m512d& vx, __m512d& vy, __m512d fx, __m512d 
   }
 }
 
-// The scalar loop's kick_body, for the tail of fewer than eight bodies.
-template <bool PlateFriction>
-inline void kick1(double& omega, double& vx, double& vy, double fx, double fy, double torque, const KickFactors& f,
-                  double h, double plate_dv) {
-  omega = omega * f.spin_decay + torque * f.spin_gain;
-  vx = vx + h * fx * f.inv_mass;
-  vy = vy + h * fy * f.inv_mass;
-  if (PlateFriction && f.inv_mass != 0.0) {
-    const double speed = std::sqrt(vx * vx + vy * vy);
-    if (speed <= plate_dv) {
-      vx = 0.0;
-      vy = 0.0;
-    } else {
-      const double scale = plate_dv / speed;
-      vx -= scale * vx;
-      vy -= scale * vy;
-    }
-  }
-}
-
-inline void wrap1(double& p, std::int32_t& image, double box) {
-  if (p >= box) { p -= box; ++image; }
-  else if (p < 0.0) { p += box; --image; }
-}
-
-// p wrapped into [0, box) as wrap1 does it; the (rare) image changes are written one by one.
+// p wrapped into [0, box) as the scalar drift does it; the (rare) image changes are written
+// one by one.
 inline __m512d wrap8(__m512d p, std::int32_t* image, __m512d box) {
   const __mmask8 above = _mm512_cmp_pd_mask(p, box, _CMP_GE_OQ);
   const __mmask8 below = _mm512_cmp_pd_mask(p, _mm512_setzero_pd(), _CMP_LT_OQ);
@@ -86,9 +62,9 @@ double kick_drift_avx512(const KickDriftArgs& a, long begin, long end, long firs
   const __m512d spin_gain_of = _mm512_load_pd(table[2]);
   const __m512d h = _mm512_set1_pd(a.h), dt = _mm512_set1_pd(a.dt), plate_dv = _mm512_set1_pd(a.plate_dv);
   const __m512d lx = _mm512_set1_pd(a.lx), ly = _mm512_set1_pd(a.ly);
+  if ((end - begin) % 8 != 0) throw std::invalid_argument("kick_drift_avx512: a range of whole groups of eight bodies");
   __m512d fastest8 = _mm512_setzero_pd();
-  long i = begin;
-  for (; i + 8 <= end; i += 8) {
+  for (long i = begin; i < end; i += 8) {
     const __m512i kind = _mm512_cvtepu32_epi64(_mm256_loadu_si256(reinterpret_cast<const __m256i*>(a.kick_class + i)));
     const Factors f{_mm512_permutexvar_pd(kind, inv_mass_of), _mm512_permutexvar_pd(kind, spin_decay_of),
                     _mm512_permutexvar_pd(kind, spin_gain_of)};
@@ -112,23 +88,6 @@ double kick_drift_avx512(const KickDriftArgs& a, long begin, long end, long firs
   _mm512_store_pd(lanes, fastest8);
   double fastest = 0.0;
   for (double v2 : lanes) fastest = fastest < v2 ? v2 : fastest;
-  for (; i < end; ++i) {
-    const KickFactors& f = a.factors[a.kick_class[i]];
-    double omega = a.omega[i], vx = a.vx[i], vy = a.vy[i];
-    if (FinishPendingKick) kick1<PlateFriction>(omega, vx, vy, a.fx[i], a.fy[i], a.torque[i], f, a.h, a.plate_dv);
-    kick1<PlateFriction>(omega, vx, vy, a.fx[i], a.fy[i], a.torque[i], f, a.h, a.plate_dv);
-    a.omega[i] = omega;
-    a.vx[i] = vx;
-    a.vy[i] = vy;
-    double x = a.x[i] + a.dt * vx;
-    wrap1(x, a.image_x[i], a.lx);
-    a.x[i] = x;
-    double y = a.y[i] + a.dt * vy;
-    if (a.periodic_y) wrap1(y, a.image_y[i], a.ly);
-    a.y[i] = y;
-    const double v2 = vx * vx + vy * vy;
-    if (i >= first_grain && fastest < v2) fastest = v2;  // std::max, written out (see the top)
-  }
   return fastest;
 }
 

@@ -459,29 +459,32 @@ bool Simulation::kick_drift() {
   const long first_grain = has_tracer_ ? 1 : 0;
   double fastest = 0.0;  // the grains' largest v^2 in this drift
   const Share share = own_share();
+  long i = share.begin;
   if (kernel_ == PairKernel::avx512 && kick_factors_.size() <= static_cast<std::size_t>(kMaxVectorKickClasses)) {
+    // Whole groups of eight in the vector loop; the scalar loop below takes the rest.
+    const long vector_end = share.begin + (share.end - share.begin) / 8 * 8;
     const KickDriftArgs args{b.x.data(), b.y.data(), b.vx.data(), b.vy.data(), b.omega.data(),
                              b.fx.data(), b.fy.data(), b.torque.data(), b.image_x.data(), b.image_y.data(),
                              kind, factors, static_cast<int>(kick_factors_.size()), h, dt, lx, ly, plate_dv, periodic_y};
-    fastest = kick_drift_avx512<PlateFriction, FinishPendingKick>(args, share.begin, share.end, first_grain);
-  } else {
-    for (long i = share.begin; i < share.end; ++i) {
-      const KickFactors& f = factors[kind[i]];
-      if (FinishPendingKick) kick_body<PlateFriction>(b, i, h, plate_dv, f);
-      kick_body<PlateFriction>(b, i, h, plate_dv, f);
-      const double vx = b.vx[i], vy = b.vy[i];
-      double x = b.x[i] + dt * vx;
-      if (x >= lx) { x -= lx; ++b.image_x[i]; }
-      else if (x < 0.0) { x += lx; --b.image_x[i]; }
-      b.x[i] = x;
-      double y = b.y[i] + dt * vy;
-      if (periodic_y) {
-        if (y >= ly) { y -= ly; ++b.image_y[i]; }
-        else if (y < 0.0) { y += ly; --b.image_y[i]; }
-      }
-      b.y[i] = y;
-      if (i >= first_grain) fastest = std::max(fastest, vx * vx + vy * vy);
+    fastest = kick_drift_avx512<PlateFriction, FinishPendingKick>(args, share.begin, vector_end, first_grain);
+    i = vector_end;
+  }
+  for (; i < share.end; ++i) {
+    const KickFactors& f = factors[kind[i]];
+    if (FinishPendingKick) kick_body<PlateFriction>(b, i, h, plate_dv, f);
+    kick_body<PlateFriction>(b, i, h, plate_dv, f);
+    const double vx = b.vx[i], vy = b.vy[i];
+    double x = b.x[i] + dt * vx;
+    if (x >= lx) { x -= lx; ++b.image_x[i]; }
+    else if (x < 0.0) { x += lx; --b.image_x[i]; }
+    b.x[i] = x;
+    double y = b.y[i] + dt * vy;
+    if (periodic_y) {
+      if (y >= ly) { y -= ly; ++b.image_y[i]; }
+      else if (y < 0.0) { y += ly; --b.image_y[i]; }
     }
+    b.y[i] = y;
+    if (i >= first_grain) fastest = std::max(fastest, vx * vx + vy * vy);
   }
   // Two grains closing by half the skin each could touch; so could the tracer closing by
   // its skin less a grain's half skin. Each thread votes for its own bodies (the tracer's

@@ -1,12 +1,15 @@
 // The AVX-512 kick-drift against a scalar copy of the engine's loop (kick_body and the drift
 // in engine/simulation.cpp), on hand-made arrays: every array and the returned largest v^2
-// must be bitwise the same. The engine's own tests compare whole states; this one also sees
+// must be bitwise the same. The vector loop takes whole groups of eight, the scalar copy the
+// rest, as Simulation::kick_drift splits a share. The engine's own tests compare whole states; this one also sees
 // the returned speed, which only moves the Verlet-skin bound and so never shows in a state.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstring>
 #include <limits>
+#include <stdexcept>
 #include <vector>
 
 #include "engine/kick_drift.hpp"
@@ -118,7 +121,9 @@ void compare(long begin, long end, long first_grain, bool periodic_y) {
   const KickDriftArgs sa = args_for(scalar, factors, periodic_y, plate_dv);
   const KickDriftArgs va = args_for(vector, factors, periodic_y, plate_dv);
   const double want = scalar_kick_drift<Plate, Finish>(scalar, factors, sa, begin, end, first_grain);
-  const double got = kick_drift_avx512<Plate, Finish>(va, begin, end, first_grain);
+  const long groups_end = begin + (end - begin) / 8 * 8;
+  const double got = std::max(kick_drift_avx512<Plate, Finish>(va, begin, groups_end, first_grain),
+                              scalar_kick_drift<Plate, Finish>(vector, factors, va, groups_end, end, first_grain));
   std::uint64_t w, g;
   std::memcpy(&w, &want, 8);
   std::memcpy(&g, &got, 8);
@@ -136,7 +141,8 @@ void compare(long begin, long end, long first_grain, bool periodic_y) {
 
 TEST(KickDrift, VectorLoopIsBitwiseTheScalarLoopOnHandMadeBodies) {
   if (!cpu_has_avx512()) GTEST_SKIP() << "this CPU has no AVX-512: the kick-drift runs scalar here";
-  // Ranges: all (with the tracer left out of the speed), an odd start, tails of 1 to 7.
+  // Ranges: all (with the tracer left out of the speed), an odd start, tails of 1 to 7
+  // (taken by the scalar copy), no whole group at all.
   const long ranges[][3] = {{0, 61, 1}, {0, 61, 0}, {3, 61, 1}, {0, 9, 1}, {8, 15, 1}, {5, 6, 1}, {16, 16, 1}};
   for (const auto& r : ranges)
     for (const bool periodic_y : {false, true}) {
@@ -167,4 +173,12 @@ TEST(KickDrift, HandMadeBodiesReachEveryBranch) {
   EXPECT_GT(wrapped_down, 0);
   EXPECT_TRUE(std::isnan(b.vx[41])) << "the NaN force reaches its body";
   EXPECT_LT(fastest, 25.0) << "the tracer (v = 5) is not a grain";
+}
+
+TEST(KickDrift, VectorLoopRefusesARangeOfPartGroups) {
+  if (!cpu_has_avx512()) GTEST_SKIP() << "this CPU has no AVX-512: the kick-drift runs scalar here";
+  std::vector<KickFactors> factors;
+  Arrays b = make_bodies(factors, 0.0);
+  const KickDriftArgs a = args_for(b, factors, true, 0.0);
+  EXPECT_THROW((kick_drift_avx512<false, false>(a, 0, 13, 1)), std::invalid_argument);
 }
