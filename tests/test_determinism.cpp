@@ -252,6 +252,29 @@ TEST(Determinism, VectorPairLoopIsBitwiseTheScalarLoop) {
   }
 }
 
+namespace {
+// A hand-built scene (no tracer) stepped with the scalar loops and with `kernel`, one thread
+// each: it must start with at least `touching` touching pairs, and the digests must agree at
+// every step and end finite.
+::testing::AssertionResult kernel_matches_scalar(const Model& m, const Bodies& b, PairKernel kernel, long touching,
+                                                 int steps) {
+  Simulation scalar(m, b, false, 1), vector(m, b, false, 1);
+  scalar.set_pair_kernel(PairKernel::scalar);
+  vector.set_pair_kernel(kernel);
+  if (vector.pair_kernel() != kernel) return ::testing::AssertionFailure() << "kernel " << pair_kernel_name(kernel) << " not taken";
+  if (scalar.touching_pairs() < touching)
+    return ::testing::AssertionFailure() << scalar.touching_pairs() << " touching pairs, fewer than " << touching;
+  for (int k = 1; k <= steps; ++k) {
+    scalar.step();
+    vector.step();
+    if (scalar.state_digest() != vector.state_digest())
+      return ::testing::AssertionFailure() << pair_kernel_name(kernel) << " differs from scalar at step " << k;
+  }
+  if (!std::isfinite(vector.kinetic_energy())) return ::testing::AssertionFailure() << "the energy is not finite";
+  return ::testing::AssertionSuccess();
+}
+}  // namespace
+
 // Corner cases of the vector loop, on a hand-built scene: two grains on the same centre
 // (no normal: pushed along +x), pairs across the periodic seams in x and y, a grain alone,
 // and pair counts that leave a scalar tail.
@@ -279,16 +302,7 @@ TEST(Determinism, VectorPairLoopCornerCasesMatchTheScalarLoop) {
     b.vy[i] = 0.007 * static_cast<double>(i % 2);
     b.omega[i] = 0.003 * static_cast<double>(i);
   }
-  Simulation scalar(m, b, false, 1), vector(m, b, false, 1);
-  scalar.set_pair_kernel(PairKernel::scalar);
-  vector.set_pair_kernel(kernel);
-  EXPECT_GE(scalar.touching_pairs(), 4);
-  for (int k = 1; k <= 3000; ++k) {
-    scalar.step();
-    vector.step();
-    ASSERT_EQ(scalar.state_digest(), vector.state_digest()) << "step " << k;
-  }
-  EXPECT_TRUE(std::isfinite(vector.kinetic_energy()));
+  EXPECT_TRUE(kernel_matches_scalar(m, b, kernel, 4, 3000));
   }
 }
 
@@ -312,15 +326,7 @@ TEST(Determinism, VectorPairLoopPackedAndSpreadFirstBodiesMatchTheScalarLoop) {
     b.vy[i] = 0.005 * static_cast<double>(i % 3) - 0.005;
     b.omega[i] = 0.002 * static_cast<double>(i % 7);
   }
-  Simulation scalar(m, b, false, 1), vector(m, b, false, 1);
-  scalar.set_pair_kernel(PairKernel::scalar);
-  vector.set_pair_kernel(PairKernel::avx512);
-  EXPECT_GE(scalar.touching_pairs(), 60);
-  for (int k = 1; k <= 2000; ++k) {
-    scalar.step();
-    vector.step();
-    ASSERT_EQ(scalar.state_digest(), vector.state_digest()) << "step " << k;
-  }
+  EXPECT_TRUE(kernel_matches_scalar(m, b, PairKernel::avx512, 60, 2000));
 }
 
 // Corner cases of the AVX-512 kick-drift: bodies crossing both periodic seams in both
