@@ -281,28 +281,28 @@ namespace {
 TEST(Determinism, VectorPairLoopCornerCasesMatchTheScalarLoop) {
   if (vector_kernels().empty()) GTEST_SKIP() << "this CPU has no AVX2: only the scalar loops run here";
   for (const PairKernel kernel : vector_kernels()) {
-  SCOPED_TRACE(pair_kernel_name(kernel));
-  Model m;
-  m.box_x = 20;
-  m.box_y = 20;
-  m.y_boundary = YBoundary::periodic;
-  m.rolling_resistance = 0.0;
-  Bodies b;
-  b.add(5.0, 5.0, 1.0, 1.0);
-  b.add(5.0, 5.0, 1.0, 1.0);      // same centre as the first
-  b.add(0.2, 10.0, 1.0, 1.0);     // touches the next one across x = 0
-  b.add(19.5, 10.0, 1.4, 1.96);
-  b.add(10.0, 0.1, 1.0, 1.0);     // touches the next one across y = 0
-  b.add(10.0, 19.3, 1.4, 1.96);
-  b.add(15.0, 15.0, 1.0, 1.0);    // alone
-  b.add(12.0, 12.0, 1.0, 1.0);
-  b.add(12.9, 12.1, 1.0, 1.0);
-  for (std::size_t i = 0; i < b.size(); ++i) {
-    b.vx[i] = 0.01 * static_cast<double>(i % 3) - 0.01;
-    b.vy[i] = 0.007 * static_cast<double>(i % 2);
-    b.omega[i] = 0.003 * static_cast<double>(i);
-  }
-  EXPECT_TRUE(kernel_matches_scalar(m, b, kernel, 4, 3000));
+    SCOPED_TRACE(pair_kernel_name(kernel));
+    Model m;
+    m.box_x = 20;
+    m.box_y = 20;
+    m.y_boundary = YBoundary::periodic;
+    m.rolling_resistance = 0.0;
+    Bodies b;
+    b.add(5.0, 5.0, 1.0, 1.0);
+    b.add(5.0, 5.0, 1.0, 1.0);      // same centre as the first
+    b.add(0.2, 10.0, 1.0, 1.0);     // touches the next one across x = 0
+    b.add(19.5, 10.0, 1.4, 1.96);
+    b.add(10.0, 0.1, 1.0, 1.0);     // touches the next one across y = 0
+    b.add(10.0, 19.3, 1.4, 1.96);
+    b.add(15.0, 15.0, 1.0, 1.0);    // alone
+    b.add(12.0, 12.0, 1.0, 1.0);
+    b.add(12.9, 12.1, 1.0, 1.0);
+    for (std::size_t i = 0; i < b.size(); ++i) {
+      b.vx[i] = 0.01 * static_cast<double>(i % 3) - 0.01;
+      b.vy[i] = 0.007 * static_cast<double>(i % 2);
+      b.omega[i] = 0.003 * static_cast<double>(i);
+    }
+    EXPECT_TRUE(kernel_matches_scalar(m, b, kernel, 4, 3000));
   }
 }
 
