@@ -33,6 +33,45 @@ def seed_text(name):
     seeds = sorted({int(r["seed"]) for r in table(name)})
     return f"seed{'s' if len(seeds) > 1 else ''} {', '.join(map(str, seeds))}" if seeds else "no runs"
 
+
+def beta_bounds(densities):
+    """alpha = C (phi_c - phi)^-beta with phi_c held fixed: a weighted straight line of ln alpha
+    against -ln(phi_c - phi), weights from each density's bootstrap error (independent
+    resamples per density), so beta's error is the slope's. Also the model-free ratio of
+    alpha at the two ends of the top of the range, and the beta each phi_c would need."""
+    good = [d for d in densities if d.get("ok") and num(d.get("alpha")) and num(d.get("alpha_err"))]
+    if len(good) < 3:
+        return []
+    phi = np.array([d["phi"] for d in good])
+    a = np.array([d["alpha"] for d in good])
+    sa = np.array([d["alpha_err"] for d in good])
+    out = ["alpha = C (phi_c - phi)^-beta with phi_c held fixed (weighted fit of ln alpha over the "
+           f"{len(good)} densities; sigma widened by sqrt(chi^2 / dof) where that exceeds 1; the 2-sigma "
+           "bound is beta + 2 sigma):", "",
+           "| phi_c held at | beta | excluded at 2 sigma | chi^2 / dof |", "|---|---|---|---|"]
+    for pc in (0.8437, 0.840, 0.845, 0.850):
+        if not np.all(pc > phi):
+            continue
+        x = -np.log(pc - phi)
+        y = np.log(a)
+        w = (a / sa) ** 2
+        X = np.vstack([np.ones_like(x), x]).T
+        cov = np.linalg.inv(X.T @ (X * w[:, None]))
+        coef = cov @ (X.T @ (w * y))
+        chi2 = float(np.sum(w * (y - X @ coef) ** 2))
+        # A poor fit (chi^2 / dof above 1) widens the error by sqrt(chi^2 / dof).
+        b, sb = coef[1], np.sqrt(cov[1, 1] * max(1.0, chi2 / (len(good) - 2)))
+        out.append(f"| {pc:.4f} | {b:.3f} +- {sb:.3f} | beta > {b + 2 * sb:.3f} | {chi2 / (len(good) - 2):.1f} |")
+    hi = good[-1]
+    lo = min(good, key=lambda d: abs(d["phi"] - 0.82))
+    if hi is not lo:
+        r = hi["alpha"] / lo["alpha"]
+        sr = r * np.hypot(hi["alpha_err"] / hi["alpha"], lo["alpha_err"] / lo["alpha"])
+        paper = ((0.8437 - lo["phi"]) / (0.8437 - hi["phi"])) ** 0.277
+        out += ["", f"alpha({hi['phi']:.3f}) / alpha({lo['phi']:.3f}) = {r:.3f} +- {sr:.3f}; the paper's phi_c = 0.8437 "
+                f"and beta = 0.277 would make it {paper:.3f} ({(paper - r) / sr:.1f} sigma away)."]
+    return out + [""]
+
 lines = ["# The paper, reproduced (reduced set)", "",
          "Made by `tools/reproduce.sh` (then `tools/make_reproduction.py`): the full 210 x 105 box with",
          "walls, MODEL.md's defaults (eta_n = 0.75, zeta = 447, dt = 0.002); runs of",
@@ -104,6 +143,7 @@ if os.path.exists(fitp):
                   f"| beta' | {pm('beta_prime', 3)} | 0.312 +- 0.027 |", ""]
     else:
         lines += [f"Joint fit: {c}", ""]
+    lines += beta_bounds(f["densities"])
 yrows = table("yield")
 seeds = sorted({int(r["seed"]) for r in yrows})
 if seeds:
