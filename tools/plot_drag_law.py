@@ -6,6 +6,7 @@ Usage: plot_drag_law.py RUNS_DIR FIGURES_DIR
   Fig. 6: F_drag against V^2 per density (mu = 1e-3) with the fits, and alpha, F0 against
           phi_c - phi with the fitted power laws;
   theta0 against V from the surface analyses."""
+import glob
 import json
 import os
 import sys
@@ -91,7 +92,13 @@ for frictional, marker, label in ((False, "o", "frictionless"), (True, "s", "fri
         ax.errorbar([p[0] for p in sel], [p[1] for p in sel], yerr=[p[2] for p in sel], fmt=marker, label=label)
 ax.axhline(80, ls="--", c="k", lw=0.8)
 ax.axhline(70, ls=":", c="k", lw=0.8)
-ax.set(xlabel="V*", ylabel="theta0 (deg)", title="separation angle (paper: 80 and 70)")
+# The runs, seeds and windows the angles come from (every surface_*.json says its window).
+windows = sorted({tuple(json.load(open(p))["window"]) for p in glob.glob(os.path.join(fig, "surface_*.json"))})
+drag_seeds = sorted({int(r["seed"]) for r in table("drag_mu0")})
+ax.set(xlabel="V*", ylabel="theta0 (deg)",
+       title=f"separation angle, paper-form fit: {len(pts)} drag_mu0 run{'s' * (len(pts) != 1)}, "
+             f"seed{'s' * (len(drag_seeds) != 1)} {', '.join(map(str, drag_seeds))},\n"
+             f"steps {', '.join(f'{a}..{b}' for a, b in windows)} (paper: 80 frictionless, 70 frictional)")
 ax.legend()
 f.tight_layout()
 f.savefig(os.path.join(fig, "theta0_vs_V.png"), dpi=110)
