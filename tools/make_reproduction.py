@@ -88,6 +88,28 @@ for frictional, label, paper in ((False, "frictionless", "about 80"), (True, "fr
     if th:
         lines.append(f"| {label} | {len(th)} | {np.mean(th):.1f} +- {np.std(th):.1f} | {paper} |")
 lines.append("")
+# Every run's angle (also as FIGURES/theta0.csv), by friction and then by speed.
+per_run = []
+for path in sorted(glob.glob(os.path.join(fig, "surface_*.json"))):
+    sj = json.load(open(path))
+    if sj.get("theta0_deg") is None:
+        continue
+    name = os.path.basename(path)[len("surface_"):-len(".json")]
+    per_run.append((name, sj["tracer_speed_mean"], sj["theta0_deg"], sj.get("theta0_stderr_deg") or 0.0,
+                    sj.get("amplitude_over_speed"), sj["window"]))
+per_run.sort(key=lambda r: ("mu0.2" in r[0], r[1]))
+if per_run:
+    with open(os.path.join(fig, "theta0.csv"), "w") as csv:
+        csv.write("run,V,theta0_deg,theta0_stderr_deg,amplitude_over_V,from_step,to_step\n")
+        for name, v, th, err, amp, win in per_run:
+            csv.write(f"{name},{v:.4f},{th:.1f},{err:.1f},{amp if amp is None else round(amp, 3)},{win[0]},{win[1]}\n")
+    lines += [f"Every run (the paper's form, u_theta = -A sin theta above theta0 and 0 below, fitted to the "
+              f"ring's binned flow over steps {per_run[0][5][0]} to {per_run[0][5][1]}; error: bootstrap over ten "
+              "time blocks; A / V: the fitted amplitude over the tracer's speed):", "",
+              "| run | V | theta0 (deg) | A / V |", "|---|---|---|---|"]
+    for name, v, th, err, amp, win in per_run:
+        lines.append(f"| {name} | {v:.4f} | {th:.1f} +- {err:.1f} | {'n/a' if amp is None else f'{amp:.3f}'} |")
+    lines.append("")
 
 # Drag law at mu = 0
 rows = table("drag_mu0")
