@@ -69,7 +69,10 @@ const std::vector<KeySpec>& schema() {
       {"run.dt", Kind::real, 0.002, 0, inf, true, false, {}, false, "time step, tau"},
       {"run.steps", Kind::integer, std::int64_t{100000}, 0, 1e15, false, false, {}, false, "steps to run (0: just make the start state and its checkpoint)"},
       {"run.seed", Kind::integer, std::int64_t{1}, 0, 9.2e18, false, false, {}, false, "packing seed"},
-      {"run.skin", Kind::real, 0.2, 0, inf, true, false, {}, false, "Verlet skin, d (speed only, never results)"},
+      {"run.skin", Kind::real, 0.1, 0, inf, true, false, {}, false,
+       "Verlet skin, d; with adaptive_skin the smallest and the first (speed only, never results)"},
+      {"run.adaptive_skin", Kind::boolean, true, 0, 0, false, false, {}, false,
+       "re-choose the skin at each list rebuild from the grains' drift, up to 5 x skin (speed only)"},
       {"run.threads", Kind::integer, std::int64_t{1}, 1, 1024, false, false, {}, false,
        "threads (results never depend on it)"},
       {"packing.max_overlap", Kind::real, 1e-6, 0, inf, true, false, {}, false, "largest overlap accepted, d"},
@@ -415,6 +418,7 @@ Model Scenario::model() const {
                                       : TracerRotation::fixed;
   m.dt = real("run.dt");
   m.skin = real("run.skin");
+  m.adaptive_skin = boolean("run.adaptive_skin");
   const double tracer_d = real("tracer.diameter");
   if (tracer_d >= std::min(m.box_x, m.box_y) / 2.0)
     throw ScenarioError("tracer.diameter = " + format_real(tracer_d) + " does not fit: it must be below half of "

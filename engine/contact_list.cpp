@@ -20,13 +20,14 @@ struct CellGrid {
 
 }  // namespace
 
-void ContactList::rebuild(const Bodies& bodies, const Model& model, bool has_tracer) {
+void ContactList::rebuild(const Bodies& bodies, const Model& model, bool has_tracer, double skin) {
+  if (!(skin > 0.0)) throw std::invalid_argument("the Verlet skin must be positive");
   const std::uint32_t n = static_cast<std::uint32_t>(bodies.size());
   const std::uint32_t first_grain = has_tracer ? 1 : 0;
   double max_grain_radius = 0.0;
   for (std::uint32_t b = first_grain; b < n; ++b)
     max_grain_radius = std::max(max_grain_radius, bodies.radius[b]);
-  const double cell_size = 2.0 * max_grain_radius + model.skin;
+  const double cell_size = 2.0 * max_grain_radius + skin;
   const bool periodic_y = model.y_boundary == YBoundary::periodic;
 
   CellGrid grid;
@@ -83,19 +84,19 @@ void ContactList::rebuild(const Bodies& bodies, const Model& model, bool has_tra
     row_.clear();
     const bool is_tracer = has_tracer && a == 0;
     if (is_tracer) {
-      const double reach_max = bodies.radius[0] + max_grain_radius + model.tracer_skin();
+      const double reach_max = bodies.radius[0] + max_grain_radius + tracer_skin(skin);
       const int cx0 = static_cast<int>(std::floor((bodies.x[0] - reach_max) * grid.inv_size_x));
       const int cx1 = static_cast<int>(std::floor((bodies.x[0] + reach_max) * grid.inv_size_x));
       const int cy0 = static_cast<int>(std::floor((bodies.y[0] - reach_max) * grid.inv_size_y));
       const int cy1 = static_cast<int>(std::floor((bodies.y[0] + reach_max) * grid.inv_size_y));
       visit_cells(cx0, cx1, cy0, cy1, [&](std::uint32_t b) {
-        if (within(0, b, bodies.radius[0] + bodies.radius[b] + model.tracer_skin())) row_.push_back(b);
+        if (within(0, b, bodies.radius[0] + bodies.radius[b] + tracer_skin(skin))) row_.push_back(b);
       });
     } else {
       const int cx = grid.cell_x(bodies.x[a]);
       const int cy = grid.cell_y(bodies.y[a]);
       visit_cells(cx - 1, cx + 1, cy - 1, cy + 1, [&](std::uint32_t b) {
-        if (b > a && within(a, b, bodies.radius[a] + bodies.radius[b] + model.skin))
+        if (b > a && within(a, b, bodies.radius[a] + bodies.radius[b] + skin))
           row_.push_back(b);
       });
     }
@@ -159,6 +160,7 @@ void ContactList::rebuild(const Bodies& bodies, const Model& model, bool has_tra
   image_x_at_build_ = bodies.image_x;
   image_y_at_build_ = bodies.image_y;
   ++rebuilds_;
+  skin_ = skin;
 }
 
 }  // namespace dragsim

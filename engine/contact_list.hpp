@@ -25,8 +25,13 @@ class ContactList {
   std::vector<std::uint32_t> offsets;
   std::vector<std::uint32_t> incident;
 
-  // Rebuild from scratch, carrying each surviving pair's tangential spring over.
-  void rebuild(const Bodies& bodies, const Model& model, bool has_tracer);
+  // Rebuild from scratch with this skin, carrying each surviving pair's tangential spring over.
+  void rebuild(const Bodies& bodies, const Model& model, bool has_tracer, double skin);
+  // The skin of the last build; the tracer's is wider (tracer_skin()).
+  double skin() const { return skin_; }
+  // The tracer moves fastest; a wider skin of its own keeps it from forcing most rebuilds.
+  static double tracer_skin(double skin) { return skin > 1.0 ? skin : 1.0; }
+  double tracer_skin() const { return tracer_skin(skin_); }
   // Positions at the last rebuild: a rebuild is due once a body has moved half the skin.
   const std::vector<double>& reference_x() const { return x_at_build_; }
   const std::vector<double>& reference_y() const { return y_at_build_; }
@@ -45,6 +50,7 @@ class ContactList {
   std::vector<double> new_spring_;
   std::vector<std::uint8_t> new_touching_;
   long rebuilds_ = 0;
+  double skin_ = 0.0;
 };
 
 // Minimum-image separation along a periodic axis of length box.

@@ -38,9 +38,10 @@ struct Model {
 
   // Integration and neighbour search.
   double dt = 0.002;
-  double skin = 0.2;                   // Verlet skin; a pure speed knob, never changes results
-  // The tracer moves fastest; a wider skin of its own keeps it from forcing most rebuilds.
-  double tracer_skin() const { return skin > 1.0 ? skin : 1.0; }
+  // Verlet skin; a pure speed knob, never changes results. With adaptive_skin, the first
+  // list's skin and the smallest one (engine/adaptive_skin.hpp).
+  double skin = 0.1;
+  bool adaptive_skin = true;
 
   bool frictional_grains() const { return grain_friction > 0.0; }
   bool has_plate_friction() const { return plate_friction > 0.0; }

@@ -5,6 +5,8 @@
 // rebuilds; no libm call but sqrt on the state path (exp is taken once, at setup).
 #include "engine/simulation.hpp"
 
+#include "engine/adaptive_skin.hpp"
+
 #include "engine/pair_forces.hpp"
 
 #include <algorithm>
@@ -48,14 +50,32 @@ void for_each_flagged(const std::uint8_t* flags, long begin, long end, std::uint
 
 Simulation::Simulation(const Model& model, Bodies bodies, bool has_tracer, int threads)
     : Simulation(model, std::move(bodies), has_tracer, threads, RestoreTag{}) {
-  rebuild_contacts();
+  rebuild_contacts(false);
   evaluate_forces();
 }
 
 // A rebuild renumbers the pairs, so the per-pair force buffers start again from +0: the
 // force loop writes a buffer only while its pair touches or as it parts.
-void Simulation::rebuild_contacts() {
-  contacts_.rebuild(bodies_, model_, has_tracer_);
+void Simulation::rebuild_contacts(bool after_drift) {
+  double skin = model_.skin;
+  if (model_.adaptive_skin && after_drift) {
+    // The largest grain drift per step since the last build chooses the next skin.
+    const Bodies& b = bodies_;
+    const double* x0 = contacts_.reference_x().data();
+    const double* y0 = contacts_.reference_y().data();
+    const std::int32_t* ix0 = contacts_.reference_image_x().data();
+    const std::int32_t* iy0 = contacts_.reference_image_y().data();
+    double worst = 0.0;
+    for (std::size_t i = has_tracer_ ? 1 : 0; i < b.size(); ++i) {
+      const double dx = (b.x[i] - x0[i]) + model_.box_x * (b.image_x[i] - ix0[i]);
+      const double dy = (b.y[i] - y0[i]) + model_.box_y * (b.image_y[i] - iy0[i]);
+      worst = std::max(worst, dx * dx + dy * dy);
+    }
+    const long steps = std::max(1L, step_now_ - built_at_step_);
+    skin = adaptive_skin(model_.skin, std::sqrt(worst) / static_cast<double>(steps));
+  }
+  contacts_.rebuild(bodies_, model_, has_tracer_, skin);
+  built_at_step_ = step_now_;
   for (DriftBound& d : drift_bounds_) d.distance = 0.0;  // every body is at its reference
   const std::size_t pairs = contacts_.size();
   pair_fx_.assign(pairs, 0.0);
@@ -181,7 +201,8 @@ Simulation Simulation::restore(const Model& model, EngineState state, bool has_t
       sim.bodies_.fy[e.body] += e.fy;
     }
   }
-  sim.rebuild_contacts();
+  sim.step_now_ = sim.step_;
+  sim.rebuild_contacts(false);
   // Put the springs back on their pairs (both lists are in canonical order).
   std::size_t q = 0;
   for (const TangentialSpring& s : state.springs) {
@@ -491,7 +512,7 @@ bool Simulation::kick_drift() {
   // owner for the tracer) before the barrier: a rebuild after it renews the reference
   // positions, so no thread may read them once another could be rebuilding. Every thread
   // then counts the same votes and returns the same answer.
-  const double half_skin = 0.5 * model_.skin;
+  const double half_skin = 0.5 * contacts_.skin();
   const double* x0 = contacts_.reference_x().data();
   const double* y0 = contacts_.reference_y().data();
   const std::int32_t* ix0 = contacts_.reference_image_x().data();
@@ -519,7 +540,7 @@ bool Simulation::kick_drift() {
   if (has_tracer_ && share.begin == 0 && share.end > 0) {
     const double dx = (b.x[0] - x0[0]) + lx * (b.image_x[0] - ix0[0]);
     const double dy = (b.y[0] - y0[0]) + ly * (b.image_y[0] - iy0[0]);
-    const double tracer_reach = model_.tracer_skin() - half_skin;
+    const double tracer_reach = contacts_.tracer_skin() - half_skin;
     moved = moved || dx * dx + dy * dy > tracer_reach * tracer_reach;
   }
   rebuild_votes_[thread_index()] = moved ? 1 : 0;
@@ -571,7 +592,8 @@ void Simulation::advance(long steps, StepEnd end) {
 #pragma omp single
         {
           try {
-            rebuild_contacts();
+            step_now_ = step_ + s;
+            rebuild_contacts(true);
           } catch (...) {
             failure = std::current_exception();
             failed_at = s;

@@ -165,7 +165,9 @@ class Simulation {
   Simulation(const Model& model, Bodies bodies, bool has_tracer, int threads, RestoreTag);
   template <bool Friction> void evaluate_pair_forces();
   void restore_touching_flags();
-  void rebuild_contacts();
+  // after_drift: the bodies drifted since the last build (a step's rebuild), so an adaptive
+  // skin can be chosen from how far; otherwise (a new or restored engine) run.skin.
+  void rebuild_contacts(bool after_drift);
   void sum_grain_momentum();
 
   void evaluate_forces();
@@ -187,6 +189,7 @@ class Simulation {
   PairKernel kernel_ = resolve_pair_kernel(PairKernel::automatic);
   long step_ = 0;
   ContactList contacts_;
+  long step_now_ = 0, built_at_step_ = 0;  // the step of the rebuild under way, and of the last one
   // Per-pair force buffer (canonical pair order), gathered per body in a fixed order.
   std::vector<double> pair_fx_, pair_fy_, pair_ft_;
   // Per-body wall springs.

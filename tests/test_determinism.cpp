@@ -11,6 +11,7 @@
 #include <stdexcept>
 #include <string>
 
+#include "engine/adaptive_skin.hpp"
 #include "engine/simulation.hpp"
 #include "checkpoint/scenario.hpp"
 #include "tools/src/scene_setup.hpp"
@@ -100,13 +101,18 @@ TEST(Determinism, SameDigestForOneTwoThreeAndEightThreadsRepeated) {
 
 TEST(Determinism, VerletSkinNeverChangesTheTrajectory) {
   // The skin only changes which non-touching pairs the list holds and when it is rebuilt;
-  // sums run over touching pairs by partner id, so the bits must not move.
+  // sums run over touching pairs by partner id, so the bits must not move: fixed skins,
+  // and the adaptive skin (the default) from a small and a large start.
+  const std::vector<std::vector<std::string>> skins = {{"run.skin=0.1", "run.adaptive_skin=false"},
+                                                       {"run.skin=0.7", "run.adaptive_skin=false"},
+                                                       {"run.skin=0.03"},
+                                                       {"run.skin=0.7"}};
   for (const CiScene& scene : ci_scenes()) {
     const std::uint64_t reference = run_scene(scene.overrides, 1);
-    for (const char* skin : {"run.skin=0.1", "run.skin=0.7"}) {
+    for (const auto& skin : skins) {
       auto o = scene.overrides;
-      o.push_back(skin);
-      EXPECT_EQ(run_scene(o, 2), reference) << scene.name << " with " << skin;
+      o.insert(o.end(), skin.begin(), skin.end());
+      EXPECT_EQ(run_scene(o, 2), reference) << scene.name << " with " << skin.front() << (skin.size() > 1 ? ", fixed" : ", adaptive");
     }
   }
 }
@@ -554,38 +560,50 @@ TEST(Determinism, MovingThreadSharesNeverChangeTheBits) {
 // thread look afresh) and with balancing on.
 TEST(Determinism, ListRebuildsExactlyWhenADisplacementPassesHalfTheSkin) {
   for (const char* boundary : {"box.y_boundary=walls", "box.y_boundary=periodic"}) {
-    const Scenario s = ci_scenario({boundary, "run.skin=0.05", "tracer.force=20"});
-    const SceneSetup setup = build_scene(s, "");
-    const Model& m = s.model();
-    for (bool move_shares : {false, true}) {
-      Simulation sim(m, setup.bodies, setup.has_tracer, 2);
-      const long blocks = sum_blocks(static_cast<long>(setup.bodies.size()));
-      const double half_skin = 0.5 * m.skin, reach = m.tracer_skin() - half_skin;
-      long rebuilds = 0;
-      for (int k = 1; k <= 1500; ++k) {
-        if (move_shares && k % 37 == 0) sim.fix_thread_shares({0, (k * 7) % (blocks + 1), blocks});
-        if (move_shares && k % 37 == 20) sim.set_load_balancing(true);
-        const ContactList& c = sim.contacts();
-        const std::vector<double> x0 = c.reference_x(), y0 = c.reference_y();
-        const std::vector<std::int32_t> ix0 = c.reference_image_x(), iy0 = c.reference_image_y();
-        const long before = c.rebuild_count();
-        sim.step();
-        const Bodies& b = sim.bodies();
-        double worst = 0.0;
-        for (std::size_t i = 1; i < b.size(); ++i) {
-          const double dx = (b.x[i] - x0[i]) + m.box_x * (b.image_x[i] - ix0[i]);
-          const double dy = (b.y[i] - y0[i]) + m.box_y * (b.image_y[i] - iy0[i]);
-          worst = std::max(worst, dx * dx + dy * dy);
+    for (const char* adaptive : {"run.adaptive_skin=false", "run.adaptive_skin=true"}) {
+      const Scenario s = ci_scenario({boundary, adaptive, "run.skin=0.05", "tracer.force=20"});
+      const SceneSetup setup = build_scene(s, "");
+      const Model& m = s.model();
+      for (bool move_shares : {false, true}) {
+        Simulation sim(m, setup.bodies, setup.has_tracer, 2);
+        const long blocks = sum_blocks(static_cast<long>(setup.bodies.size()));
+        long rebuilds = 0;
+        for (int k = 1; k <= 1500; ++k) {
+          if (move_shares && k % 37 == 0) sim.fix_thread_shares({0, (k * 7) % (blocks + 1), blocks});
+          if (move_shares && k % 37 == 20) sim.set_load_balancing(true);
+          const ContactList& c = sim.contacts();
+          // The skin of the list in use (an adaptive one moves at each rebuild).
+          const double half_skin = 0.5 * c.skin(), reach = c.tracer_skin() - half_skin;
+          if (!m.adaptive_skin) {
+            EXPECT_EQ(c.skin(), m.skin);
+          }
+          EXPECT_GE(c.skin(), m.skin);
+          EXPECT_LE(c.skin(), kLargestSkinFactor * m.skin);
+          const std::vector<double> x0 = c.reference_x(), y0 = c.reference_y();
+          const std::vector<std::int32_t> ix0 = c.reference_image_x(), iy0 = c.reference_image_y();
+          const long before = c.rebuild_count();
+          sim.step();
+          const Bodies& b = sim.bodies();
+          double worst = 0.0;
+          for (std::size_t i = 1; i < b.size(); ++i) {
+            const double dx = (b.x[i] - x0[i]) + m.box_x * (b.image_x[i] - ix0[i]);
+            const double dy = (b.y[i] - y0[i]) + m.box_y * (b.image_y[i] - iy0[i]);
+            worst = std::max(worst, dx * dx + dy * dy);
+          }
+          const double tx = (b.x[0] - x0[0]) + m.box_x * (b.image_x[0] - ix0[0]);
+          const double ty = (b.y[0] - y0[0]) + m.box_y * (b.image_y[0] - iy0[0]);
+          const bool due = worst > half_skin * half_skin || tx * tx + ty * ty > reach * reach;
+          const bool rebuilt = sim.contacts().rebuild_count() > before;
+          ASSERT_EQ(rebuilt, due) << boundary << ", step " << k << ": largest grain displacement "
+                                  << std::sqrt(worst) << " against half the skin " << half_skin;
+          rebuilds += rebuilt;
         }
-        const double tx = (b.x[0] - x0[0]) + m.box_x * (b.image_x[0] - ix0[0]);
-        const double ty = (b.y[0] - y0[0]) + m.box_y * (b.image_y[0] - iy0[0]);
-        const bool due = worst > half_skin * half_skin || tx * tx + ty * ty > reach * reach;
-        const bool rebuilt = sim.contacts().rebuild_count() > before;
-        ASSERT_EQ(rebuilt, due) << boundary << ", step " << k << ": largest grain displacement "
-                                << std::sqrt(worst) << " against half the skin " << half_skin;
-        rebuilds += rebuilt;
+        EXPECT_GT(rebuilds, 5) << boundary << ": the run must rebuild its list several times; skin " << m.skin << ", count " << sim.contacts().rebuild_count();
+        // This scene drifts fast (F_ex = 20): the adaptive skin must have widened.
+        if (m.adaptive_skin) {
+          EXPECT_GT(sim.contacts().skin(), m.skin) << boundary;
+        }
       }
-      EXPECT_GT(rebuilds, 5) << boundary << ": the run must rebuild its list several times; skin " << m.skin << ", count " << sim.contacts().rebuild_count();
     }
   }
 }

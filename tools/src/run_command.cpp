@@ -140,7 +140,8 @@ Scenario resumed_scenario(const Checkpoint& ckpt, const Scenario& file, const fs
   for (const std::string& key : Scenario::keys()) {
     // Output settings and speed knobs may change; the event stream must stay one stream.
     const bool free_to_change = (key.rfind("output.", 0) == 0 && key != "output.events") || key == "run.threads" ||
-                                key == "run.steps" || key == "run.skin";
+                                key == "run.steps" || key == "run.skin" ||
+                                key == "run.adaptive_skin";
     if (file.value_text(key) == stored.value_text(key)) continue;
     if (!free_to_change)
       throw ScenarioError(file_path.string() + " sets " + key + " = " + file.value_text(key) + " but the checkpoint " +
