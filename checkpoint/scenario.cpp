@@ -69,7 +69,7 @@ const std::vector<KeySpec>& schema() {
       {"run.dt", Kind::real, 0.002, 0, inf, true, false, {}, false, "time step, tau"},
       {"run.steps", Kind::integer, std::int64_t{100000}, 0, 1e15, false, false, {}, false, "steps to run (0: just make the start state and its checkpoint)"},
       {"run.seed", Kind::integer, std::int64_t{1}, 0, 9.2e18, false, false, {}, false, "packing seed"},
-      {"run.skin", Kind::real, 0.1, 0, inf, true, false, {}, false,
+      {"run.skin", Kind::real, 0.05, 0, inf, true, false, {}, false,
        "Verlet skin, d; with adaptive_skin the smallest and the first (speed only, never results)"},
       {"run.adaptive_skin", Kind::boolean, true, 0, 0, false, false, {}, false,
        "re-choose the skin at each list rebuild from the grains' drift, up to 5 x skin (speed only)"},

@@ -40,7 +40,7 @@ struct Model {
   double dt = 0.002;
   // Verlet skin; a pure speed knob, never changes results. With adaptive_skin, the first
   // list's skin and the smallest one (engine/adaptive_skin.hpp).
-  double skin = 0.1;
+  double skin = 0.05;
   bool adaptive_skin = true;
 
   bool frictional_grains() const { return grain_friction > 0.0; }
