@@ -65,14 +65,21 @@ void Simulation::rebuild_contacts(bool after_drift) {
     const double* y0 = contacts_.reference_y().data();
     const std::int32_t* ix0 = contacts_.reference_image_x().data();
     const std::int32_t* iy0 = contacts_.reference_image_y().data();
-    double worst = 0.0;
+    double worst = 0.0, largest_radius = 0.0;
     for (std::size_t i = has_tracer_ ? 1 : 0; i < b.size(); ++i) {
       const double dx = (b.x[i] - x0[i]) + model_.box_x * (b.image_x[i] - ix0[i]);
       const double dy = (b.y[i] - y0[i]) + model_.box_y * (b.image_y[i] - iy0[i]);
       worst = std::max(worst, dx * dx + dy * dy);
+      largest_radius = std::max(largest_radius, b.radius[i]);
     }
     const long steps = std::max(1L, step_now_ - built_at_step_);
     skin = adaptive_skin(model_.skin, std::sqrt(worst) / static_cast<double>(steps));
+    // Never so wide that a periodic axis spans fewer than the 3 neighbour cells the list
+    // needs (a box that runs at run.skin must not fail later at a wider one).
+    double span = model_.box_x;
+    if (model_.y_boundary == YBoundary::periodic) span = std::min(span, model_.box_y);
+    const double widest = 0.999 * span / 3.0 - 2.0 * largest_radius;
+    if (skin > widest) skin = std::max(model_.skin, widest);
   }
   contacts_.rebuild(bodies_, model_, has_tracer_, skin);
   built_at_step_ = step_now_;
@@ -592,7 +599,7 @@ void Simulation::advance(long steps, StepEnd end) {
 #pragma omp single
         {
           try {
-            step_now_ = step_ + s;
+            step_now_ = step_ + s + 1;  // this step's drift is done: the state after it
             rebuild_contacts(true);
           } catch (...) {
             failure = std::current_exception();

@@ -57,11 +57,14 @@ Skins skins_of(const std::vector<std::string>& overrides, long steps) {
 }
 }  // namespace
 
-TEST(AdaptiveSkin, AStillBedKeepsTheSmallestSkinAndAFastOneWidensIt) {
-  // No pull, no flow: the packing only settles, and the skin stays at run.skin.
-  const Skins still = skins_of({"tracer.force=0", "run.skin=0.1"}, 1000);
-  EXPECT_EQ(still.smallest, 0.1);
-  EXPECT_EQ(still.largest, 0.1);
+TEST(AdaptiveSkin, ASlowBedKeepsTheSmallestSkinAndAFastOneWidensIt) {
+  // A slow pull (F_ex = 0.2 on this small bed): the grains drift less than 5e-5 d per
+  // step, below which the rule's skin, sqrt(50 u), is under run.skin = 0.05; the list is
+  // rebuilt (twice in 3000 steps here), and each time at run.skin.
+  const Skins slow = skins_of({"tracer.force=0.2", "run.skin=0.05"}, 3000);
+  EXPECT_GE(slow.rebuilds, 1);
+  EXPECT_EQ(slow.smallest, 0.05);
+  EXPECT_EQ(slow.largest, 0.05);
   // A hard pull (F_ex = 20) stirs the bed: after its first rebuild the skin is wider, and
   // within the bounds.
   const Skins fast = skins_of({"tracer.force=20", "run.skin=0.05"}, 1500);
@@ -72,6 +75,7 @@ TEST(AdaptiveSkin, AStillBedKeepsTheSmallestSkinAndAFastOneWidensIt) {
   const Skins fixed = skins_of({"tracer.force=20", "run.skin=0.05", "run.adaptive_skin=false"}, 1500);
   EXPECT_EQ(fixed.smallest, 0.05);
   EXPECT_EQ(fixed.largest, 0.05);
-  // The wider skin means fewer rebuilds for the same run.
+  // The wider skin means fewer rebuilds for the same run (the grains trigger them here; the
+  // tracer's margin, 1 - s / 2, narrows as s widens, so this is a property of this scene).
   EXPECT_LT(fast.rebuilds, fixed.rebuilds);
 }

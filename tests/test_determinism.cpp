@@ -567,7 +567,7 @@ TEST(Determinism, ListRebuildsExactlyWhenADisplacementPassesHalfTheSkin) {
       for (bool move_shares : {false, true}) {
         Simulation sim(m, setup.bodies, setup.has_tracer, 2);
         const long blocks = sum_blocks(static_cast<long>(setup.bodies.size()));
-        long rebuilds = 0;
+        long rebuilds = 0, built_at = 0;
         for (int k = 1; k <= 1500; ++k) {
           if (move_shares && k % 37 == 0) sim.fix_thread_shares({0, (k * 7) % (blocks + 1), blocks});
           if (move_shares && k % 37 == 20) sim.set_load_balancing(true);
@@ -597,6 +597,13 @@ TEST(Determinism, ListRebuildsExactlyWhenADisplacementPassesHalfTheSkin) {
           ASSERT_EQ(rebuilt, due) << boundary << ", step " << k << ": largest grain displacement "
                                   << std::sqrt(worst) << " against half the skin " << half_skin;
           rebuilds += rebuilt;
+          if (rebuilt) {
+            // The new list's skin: the rule at the largest grain drift per step since the
+            // last build (k - built_at steps), or run.skin when fixed.
+            const double expected = m.adaptive_skin ? adaptive_skin(m.skin, std::sqrt(worst) / static_cast<double>(k - built_at)) : m.skin;
+            EXPECT_EQ(sim.contacts().skin(), expected) << boundary << ", step " << k;
+            built_at = k;
+          }
         }
         EXPECT_GT(rebuilds, 5) << boundary << ": the run must rebuild its list several times; skin " << m.skin << ", count " << sim.contacts().rebuild_count();
         // This scene drifts fast (F_ex = 20): the adaptive skin must have widened.
@@ -634,6 +641,9 @@ TEST(Determinism, AdvanceInOneRegionIsBitwiseSingleSteps) {
         segments.advance(length, StepEnd::complete);
         ASSERT_EQ(segments.step_count(), single.step_count());
         ASSERT_EQ(segments.state_digest(), single.state_digest()) << scene.name << ", threads " << threads;
+        // The same lists too: the adaptive skin's choices do not depend on the segments.
+        ASSERT_EQ(segments.contacts().rebuild_count(), single.contacts().rebuild_count()) << scene.name;
+        ASSERT_EQ(segments.contacts().skin(), single.contacts().skin()) << scene.name;
         const long first = segments.step_count() - length + 1;
         for (long k = 0; k < length; ++k) {
           segments.contact_changes(first + k, b);
