@@ -222,10 +222,20 @@ if os.path.exists(yp):
         ext = f"{e['F0']:.3f} +- {e['F0_err'] or float('nan'):.3f}" if e and e.get("ok") and e["F0"] is not None else "n/a"
         if "F0_direct" in d:
             source = os.path.basename(os.path.normpath(d["source"]["run"]))
-            lines.append(f"| {d['phi']:.4f} | {d['F0_direct']:.4f} | [{d['bracket'][0]:.4f}, {d['bracket'][1]:.4f}] | "
+            # No stuck probe (the bracket starts at 0): F0 is below the lowest flowing force,
+            # not the bracket's midpoint.
+            direct = f"< {d['bracket'][1]:.4f}" if d["bracket"][0] == 0 else f"{d['F0_direct']:.4f}"
+            lines.append(f"| {d['phi']:.4f} | {direct} | [{d['bracket'][0]:.4f}, {d['bracket'][1]:.4f}] | "
                          f"{len(d['probes'])} | {source} | {ext} |")
         else:
             lines.append(f"| {d['phi']:.4f} | {d['problem']} | | | | {ext} |")
+    lines += ["", "Each probe: F_ex, then the tracer's speed through the bed over its last window, the probe's "
+              "length in tau and its class (u: undecided).", "", "| phi | probes |", "|---|---|"]
+    for d in y["densities"]:
+        probes = sorted(d.get("probes", []), key=lambda p: -p["force"])
+        lines.append(f"| {d['phi']:.4f} | " + "; ".join(
+            f"{p['force']:.4f}: {p['window_speed']:.4f} ({p['tau']:.0f}, {p['class']}{', u' if p['undecided'] else ''})"
+            for p in probes) + " |")
     lines.append("")
 motion = {}
 for r in yrows:
