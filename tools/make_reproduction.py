@@ -83,32 +83,29 @@ lines = ["# The paper, reproduced (reduced set)", "",
 
 # Separation angle
 lines += ["## Separation angle (Fig. 3)", "", "| grains | runs | theta0 (deg), mean +- spread | paper |", "|---|---|---|---|"]
+fits = sweep_results.surface_fits(fig)
 for frictional, label, paper in ((False, "frictionless", "about 80"), (True, "frictional", "about 70")):
-    th = [p[1] for p in sweep_results.surface_angles(fig) if p[3] == frictional]
+    th = [f["theta0"] for f in fits if f["frictional"] == frictional]
     if th:
         lines.append(f"| {label} | {len(th)} | {np.mean(th):.1f} +- {np.std(th):.1f} | {paper} |")
 lines.append("")
 # Every run's angle (also as FIGURES/theta0.csv), by friction and then by speed.
-per_run = []
-for path in sorted(glob.glob(os.path.join(fig, "surface_*.json"))):
-    sj = json.load(open(path))
-    if sj.get("theta0_deg") is None:
-        continue
-    name = os.path.basename(path)[len("surface_"):-len(".json")]
-    per_run.append((name, sj["tracer_speed_mean"], sj["theta0_deg"], sj.get("theta0_stderr_deg") or 0.0,
-                    sj.get("amplitude_over_speed"), sj["window"]))
-per_run.sort(key=lambda r: ("mu0.2" in r[0], r[1]))
+per_run = sorted(fits, key=lambda f: (f["frictional"], f["V"]))
 if per_run:
     with open(os.path.join(fig, "theta0.csv"), "w") as csv:
         csv.write("run,V,theta0_deg,theta0_stderr_deg,amplitude_over_V,from_step,to_step\n")
-        for name, v, th, err, amp, win in per_run:
-            csv.write(f"{name},{v:.4f},{th:.1f},{err:.1f},{amp if amp is None else round(amp, 3)},{win[0]},{win[1]}\n")
+        for f in per_run:
+            amp = f["amplitude_over_V"]
+            csv.write(f"{f['run']},{f['V']:.4f},{f['theta0']:.1f},{f['err']:.1f},{amp if amp is None else round(amp, 3)},"
+                      f"{f['window'][0]},{f['window'][1]}\n")
     lines += [f"Every run (the paper's form, u_theta = -A sin theta above theta0 and 0 below, fitted to the "
-              f"ring's binned flow over steps {per_run[0][5][0]} to {per_run[0][5][1]}; error: bootstrap over ten "
-              "time blocks; A / V: the fitted amplitude over the tracer's speed):", "",
+              f"ring's binned flow over steps {per_run[0]['window'][0]} to {per_run[0]['window'][1]}; error: bootstrap "
+              "over ten time blocks; A / V: the fitted amplitude over the tracer's speed):", "",
               "| run | V | theta0 (deg) | A / V |", "|---|---|---|---|"]
-    for name, v, th, err, amp, win in per_run:
-        lines.append(f"| {name} | {v:.4f} | {th:.1f} +- {err:.1f} | {'n/a' if amp is None else f'{amp:.3f}'} |")
+    for f in per_run:
+        amp = f["amplitude_over_V"]
+        lines.append(f"| {f['run']} | {f['V']:.4f} | {f['theta0']:.1f} +- {f['err']:.1f} | "
+                     f"{'n/a' if amp is None else f'{amp:.3f}'} |")
     lines.append("")
 
 # Drag law at mu = 0

@@ -6,7 +6,6 @@ Usage: plot_drag_law.py RUNS_DIR FIGURES_DIR
   Fig. 6: F_drag against V^2 per density (mu = 1e-3) with the fits, and alpha, F0 against
           phi_c - phi with the fitted power laws;
   theta0 against V from the surface analyses."""
-import glob
 import json
 import os
 import sys
@@ -93,7 +92,7 @@ for frictional, marker, label in ((False, "o", "frictionless"), (True, "s", "fri
 ax.axhline(80, ls="--", c="k", lw=0.8)
 ax.axhline(70, ls=":", c="k", lw=0.8)
 # The runs, seeds and windows the angles come from (every surface_*.json says its window).
-windows = sorted({tuple(json.load(open(p))["window"]) for p in glob.glob(os.path.join(fig, "surface_*.json"))})
+windows = sorted({f["window"] for f in sweep_results.surface_fits(fig)})
 drag_seeds = sorted({int(r["seed"]) for r in table("drag_mu0")})
 ax.set(xlabel="V*", ylabel="theta0 (deg)",
        title=f"separation angle, paper-form fit: {len(pts)} drag_mu0 run{'s' * (len(pts) != 1)}, "
