@@ -161,6 +161,13 @@ void ContactList::rebuild(const Bodies& bodies, const Model& model, bool has_tra
   image_y_at_build_ = bodies.image_y;
   ++rebuilds_;
   skin_ = skin;
+  max_grain_radius_ = max_grain_radius;
+}
+
+double ContactList::widest_skin(const Model& model) const {
+  double span = model.box_x;
+  if (model.y_boundary == YBoundary::periodic) span = std::min(span, model.box_y);
+  return 0.999 * span / 3.0 - 2.0 * max_grain_radius_;
 }
 
 }  // namespace dragsim

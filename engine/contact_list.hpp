@@ -32,6 +32,9 @@ class ContactList {
   // The tracer moves fastest; a wider skin of its own keeps it from forcing most rebuilds.
   static double tracer_skin(double skin) { return skin > 1.0 ? skin : 1.0; }
   double tracer_skin() const { return tracer_skin(skin_); }
+  // The widest skin whose cells (2 largest grain radii + skin) still fit 3 times into each
+  // periodic axis, with a 0.1% margin; from the grains of the last build.
+  double widest_skin(const Model& model) const;
   // Positions at the last rebuild: a rebuild is due once a body has moved half the skin.
   const std::vector<double>& reference_x() const { return x_at_build_; }
   const std::vector<double>& reference_y() const { return y_at_build_; }
@@ -51,6 +54,7 @@ class ContactList {
   std::vector<std::uint8_t> new_touching_;
   long rebuilds_ = 0;
   double skin_ = 0.0;
+  double max_grain_radius_ = 0.0;
 };
 
 // Minimum-image separation along a periodic axis of length box.

@@ -54,31 +54,35 @@ Simulation::Simulation(const Model& model, Bodies bodies, bool has_tracer, int t
   evaluate_forces();
 }
 
+// The largest squared displacement of bodies [begin, end) since the list was built.
+double Simulation::largest_squared_drift(long begin, long end) const {
+  const Bodies& b = bodies_;
+  const double* x0 = contacts_.reference_x().data();
+  const double* y0 = contacts_.reference_y().data();
+  const std::int32_t* ix0 = contacts_.reference_image_x().data();
+  const std::int32_t* iy0 = contacts_.reference_image_y().data();
+  const double lx = model_.box_x, ly = model_.box_y;
+  double worst = 0.0;
+  for (long i = begin; i < end; ++i) {
+    const double dx = (b.x[i] - x0[i]) + lx * (b.image_x[i] - ix0[i]);
+    const double dy = (b.y[i] - y0[i]) + ly * (b.image_y[i] - iy0[i]);
+    worst = std::max(worst, dx * dx + dy * dy);
+  }
+  return worst;
+}
+
 // A rebuild renumbers the pairs, so the per-pair force buffers start again from +0: the
 // force loop writes a buffer only while its pair touches or as it parts.
 void Simulation::rebuild_contacts(bool after_drift) {
   double skin = model_.skin;
   if (model_.adaptive_skin && after_drift) {
     // The largest grain drift per step since the last build chooses the next skin.
-    const Bodies& b = bodies_;
-    const double* x0 = contacts_.reference_x().data();
-    const double* y0 = contacts_.reference_y().data();
-    const std::int32_t* ix0 = contacts_.reference_image_x().data();
-    const std::int32_t* iy0 = contacts_.reference_image_y().data();
-    double worst = 0.0, largest_radius = 0.0;
-    for (std::size_t i = has_tracer_ ? 1 : 0; i < b.size(); ++i) {
-      const double dx = (b.x[i] - x0[i]) + model_.box_x * (b.image_x[i] - ix0[i]);
-      const double dy = (b.y[i] - y0[i]) + model_.box_y * (b.image_y[i] - iy0[i]);
-      worst = std::max(worst, dx * dx + dy * dy);
-      largest_radius = std::max(largest_radius, b.radius[i]);
-    }
+    const double worst = largest_squared_drift(has_tracer_ ? 1 : 0, static_cast<long>(bodies_.size()));
     const long steps = std::max(1L, step_now_ - built_at_step_);
     skin = adaptive_skin(model_.skin, std::sqrt(worst) / static_cast<double>(steps));
-    // Never so wide that a periodic axis spans fewer than the 3 neighbour cells the list
-    // needs (a box that runs at run.skin must not fail later at a wider one).
-    double span = model_.box_x;
-    if (model_.y_boundary == YBoundary::periodic) span = std::min(span, model_.box_y);
-    const double widest = 0.999 * span / 3.0 - 2.0 * largest_radius;
+    // Never so wide that the cell grid could not be built (a box that runs at run.skin must
+    // not fail later at a wider one).
+    const double widest = contacts_.widest_skin(model_);
     if (skin > widest) skin = std::max(model_.skin, widest);
   }
   contacts_.rebuild(bodies_, model_, has_tracer_, skin);
@@ -535,12 +539,7 @@ bool Simulation::kick_drift() {
   if (omp_get_num_threads() != threads_) bound = std::numeric_limits<double>::infinity();
   bound += dt * std::sqrt(fastest);
   if (!(bound < 0.99 * half_skin)) {
-    double worst = 0.0;
-    for (long i = std::max(share.begin, first_grain); i < share.end; ++i) {
-      const double dx = (b.x[i] - x0[i]) + lx * (b.image_x[i] - ix0[i]);
-      const double dy = (b.y[i] - y0[i]) + ly * (b.image_y[i] - iy0[i]);
-      worst = std::max(worst, dx * dx + dy * dy);
-    }
+    const double worst = largest_squared_drift(std::max(share.begin, first_grain), share.end);
     moved = worst > half_skin * half_skin;
     bound = std::sqrt(worst);  // the largest displacement now: the bound starts again from it
   }

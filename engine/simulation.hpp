@@ -168,6 +168,7 @@ class Simulation {
   // after_drift: the bodies drifted since the last build (a step's rebuild), so an adaptive
   // skin can be chosen from how far; otherwise (a new or restored engine) run.skin.
   void rebuild_contacts(bool after_drift);
+  double largest_squared_drift(long begin, long end) const;
   void sum_grain_momentum();
 
   void evaluate_forces();
