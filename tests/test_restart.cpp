@@ -541,6 +541,17 @@ TEST_F(Restart, ResumeKeepsTheCheckpointPhysicsAndWritesAMissingSummary) {
   std::string out = output_of(kBinary + " resume " + dir.string(), &code);
   EXPECT_EQ(code, 2) << out;
   EXPECT_NE(out.find("contact.eta_n"), std::string::npos) << out;
+  // The skin keys are speed knobs: a resume may change them, and the bits stay.
+  std::string reskinned = original;
+  ASSERT_NE(reskinned.find("adaptive_skin = true"), std::string::npos) << original;
+  reskinned.replace(reskinned.find("adaptive_skin = true"), 20, "adaptive_skin = false");
+  ASSERT_NE(reskinned.find("skin = 0.1 "), std::string::npos) << original;
+  reskinned.replace(reskinned.find("skin = 0.1 "), 11, "skin = 0.3 ");
+  std::ofstream(dir / "scenario.toml") << reskinned;
+  out = output_of(kBinary + " resume " + dir.string() + " --quiet", &code);
+  EXPECT_EQ(code, 0) << out;
+  EXPECT_EQ(digest_of(dir), digest_of(whole()));
+  fs::remove(dir / "checkpoints/step_000000003000.h5");
   std::ofstream(dir / "scenario.toml") << original;
   out = output_of(kBinary + " resume " + dir.string() + " --quiet", &code);
   EXPECT_EQ(code, 0) << out;
