@@ -51,7 +51,7 @@ void for_each_flagged(const std::uint8_t* flags, long begin, long end, std::uint
 Simulation::Simulation(const Model& model, Bodies bodies, bool has_tracer, int threads)
     : Simulation(model, std::move(bodies), has_tracer, threads, RestoreTag{}) {
   rebuild_contacts(false);
-  evaluate_forces();
+  force_pass(AfterForces::nothing);
 }
 
 // The largest squared displacement of bodies [begin, end) since the list was built.
@@ -257,38 +257,75 @@ void Simulation::add_external_force(std::uint32_t body, double fx, double fy) {
   bodies_.fy[body] += fy;
 }
 
+// The pair loop on pairs [begin, end). A vector loop may load up to eight bodies in a row
+// from a pair's first body: body_limit keeps those loads below the bodies another thread
+// may be drifting meanwhile (the pass below), though the lanes it uses never reach them.
 template <bool Friction>
-void Simulation::evaluate_pair_forces() {
-  const long pairs = static_cast<long>(contacts_.size());
+void Simulation::pair_forces(long begin, long end, long body_limit) {
+  if (begin >= end) return;
   const Bodies& b = bodies_;
   PairForceArgs a{b.x.data(), b.y.data(), b.vx.data(), b.vy.data(), b.omega.data(), b.radius.data(),
                   contacts_.first.data(), contacts_.second.data(), contacts_.tangential_spring.data(),
                   contacts_.touching.data(), pair_fx_.data(), pair_fy_.data(), pair_ft_.data(),
                   model_.normal_stiffness, model_.normal_damping, model_.tangential_stiffness,
                   model_.tangential_damping, model_.grain_friction, model_.dt, model_.box_x, model_.box_y,
-                  model_.y_boundary == YBoundary::periodic, model_.clip_normal_force,
-                  static_cast<long>(b.size())};
-  // The pairs whose first body is in this thread's share. Every pair is computed alone,
-  // so any split gives the same bits; the barrier lets the gather read all of them.
-  const Share bodies = own_share();
-  const std::uint32_t* first = contacts_.first.data();
-  const long begin = std::lower_bound(first, first + pairs, static_cast<std::uint32_t>(bodies.begin)) - first;
-  const long end = std::lower_bound(first, first + pairs, static_cast<std::uint32_t>(bodies.end)) - first;
+                  model_.y_boundary == YBoundary::periodic, model_.clip_normal_force, body_limit};
   switch (kernel_) {
     case PairKernel::avx512: pair_forces_avx512<Friction>(a, begin, end); break;
     case PairKernel::avx2: pair_forces_avx2<Friction>(a, begin, end); break;
     default: pair_forces_scalar<Friction>(a, begin, end);
   }
-  if (in_step_lists_) {
-    // This thread's changed pairs, while their flags are in its cache (a scan of all flags
-    // by one thread after the step would pull the other threads' flags across).
-    std::vector<ContactChange>& changed = changes_[thread_index()].pairs;
-    const std::uint8_t* touch = contacts_.touching.data();
-    for_each_flagged(touch, begin, end, kPairChanged, [&](long q) {
-      changed.push_back({contacts_.first[q], contacts_.second[q], (touch[q] & 1u) != 0});
-    });
+}
+
+// Pairs [begin, end) that formed or broke in their last evaluation, in pair order, listed
+// while their flags are in this thread's cache.
+void Simulation::list_pair_changes(long begin, long end, std::vector<ContactChange>& out) const {
+  const std::uint8_t* touch = contacts_.touching.data();
+  for_each_flagged(touch, begin, end, kPairChanged, [&](long q) {
+    out.push_back({contacts_.first[q], contacts_.second[q], (touch[q] & 1u) != 0});
+  });
+}
+
+long Simulation::first_pair_of(long body, long from) const {
+  const std::uint32_t* first = contacts_.first.data();
+  const long pairs = static_cast<long>(contacts_.size());
+  const auto id = static_cast<std::uint32_t>(body);
+  // Galloping from `from`: the answer is near it in a pass, and a search over the whole
+  // list would miss the cache at each probe.
+  long low = from, step = 1;
+  while (low + step < pairs && first[low + step] < id) {
+    low += step;
+    step *= 2;
   }
-  team_barrier();
+  const long high = std::min(pairs, low + step + 1);
+  return std::lower_bound(first + low, first + high, id) - first;
+}
+
+// The share's pairs whose second body lies beyond the share: they read bodies that another
+// thread drifts in the pass, so they are computed before it (the tracer's, the first
+// bodies of the next share, and across the seam of a periodic box). All of a body's pairs
+// go together, and bodies less than a block apart join one run, so that the pass is cut
+// into few pieces. Found again only for a new list or new shares.
+void Simulation::find_early_pairs(Share share) {
+  EarlyPairs& e = early_[thread_index()];
+  if (e.build == contacts_.rebuild_count() && e.begin == share.begin && e.end == share.end) return;
+  e.build = contacts_.rebuild_count();
+  e.begin = share.begin;
+  e.end = share.end;
+  e.runs.clear();
+  const std::uint32_t* first = contacts_.first.data();
+  const std::uint32_t* second = contacts_.second.data();
+  const long end = first_pair_of(share.end);
+  for (long p = first_pair_of(share.begin); p < end; ++p) {
+    if (second[p] < share.end) continue;
+    const long body = first[p];
+    if (!e.runs.empty() && body - e.runs.back().body_end < kSumBlock) e.runs.back().body_end = body + 1;
+    else e.runs.push_back({body, body + 1, 0, 0});
+  }
+  for (EarlyRun& r : e.runs) {
+    r.pair_begin = first_pair_of(r.body_begin);
+    r.pair_end = first_pair_of(r.body_end);
+  }
 }
 
 namespace {
@@ -314,47 +351,109 @@ inline WallForce wall_contact(double overlap, double normal_velocity, double sli
   return {fn, ft};
 }
 
-}  // namespace
-
-namespace {
 constexpr double kSign[2] = {1.0, -1.0};
+
 }  // namespace
 
-void Simulation::evaluate_forces() {
-  const bool friction = model_.frictional_grains(), walls = model_.has_walls();
-  if (friction)
-    evaluate_pair_forces<true>();
-  else
-    evaluate_pair_forces<false>();
-  // The gather, compiled for each combination so that its loop carries no dead branches.
-  if (friction && walls) gather_forces<true, true>();
-  else if (friction) gather_forces<true, false>();
-  else if (walls) gather_forces<false, true>();
-  else gather_forces<false, false>();
-  // The thread that gathered a body adds its constant forces, in the order they were added.
+// One force evaluation over the calling thread's share, and then, chunk by chunk of bodies
+// in id order, what follows it for those bodies (`next`), so that each body's lines are
+// loaded once per step instead of once per phase. This is exact: a body's gather needs only
+// pairs whose first body is not above it (done in this chunk or before), and a chunk's pairs
+// read only bodies not below their first body (not yet kicked or drifted). The pairs that
+// reach into other shares go first, before a barrier (find_early_pairs). Returns the
+// rebuild vote when `next` is the kick-drift.
+bool Simulation::force_pass(AfterForces next) {
   const Share share = own_share();
-  if (has_tracer_ && share.begin == 0 && share.end > 0) {
+  find_early_pairs(share);
+  EarlyPairs& early = early_[thread_index()];
+  const bool friction = model_.frictional_grains(), walls = model_.has_walls(), plate = model_.has_plate_friction();
+  const long bodies = static_cast<long>(bodies_.size());
+  auto pairs = [&](long begin, long end, long body_limit) {
+    if (friction) pair_forces<true>(begin, end, body_limit);
+    else pair_forces<false>(begin, end, body_limit);
+  };
+  early.changes.clear();
+  for (const EarlyRun& r : early.runs) {
+    pairs(r.pair_begin, r.pair_end, bodies);
+    if (in_step_lists_) list_pair_changes(r.pair_begin, r.pair_end, early.changes);
+  }
+  team_barrier();  // from here each thread reads and writes only its own share's bodies
+
+  std::vector<ContactChange>* changed = in_step_lists_ ? &changes_[thread_index()].pairs : nullptr;
+  const std::size_t listed_before = changed ? changed->size() : 0;
+  double fastest = 0.0;
+  std::size_t run = 0;             // the first early run not wholly below `body`
+  long p = first_pair_of(share.begin);  // the first pair of `body`
+  for (long a = share.begin; a < share.end; a += pass_chunk_) {
+    const long b = std::min(share.end, a + pass_chunk_);
+    // The chunk's pairs, less those done early.
+    for (long body = a; body < b;) {
+      while (run < early.runs.size() && early.runs[run].body_end <= body) ++run;
+      if (run < early.runs.size() && early.runs[run].body_begin <= body) {
+        body = early.runs[run].body_end;
+        p = early.runs[run].pair_end;
+        continue;
+      }
+      const long stop = run < early.runs.size() ? std::min(b, early.runs[run].body_begin) : b;
+      const long q = first_pair_of(stop, p);
+      pairs(p, q, share.end);
+      if (changed) list_pair_changes(p, q, *changed);
+      body = stop;
+      p = q;
+    }
+    if (friction && walls) gather_forces<true, true>(a, b);
+    else if (friction) gather_forces<true, false>(a, b);
+    else if (walls) gather_forces<false, true>(a, b);
+    else gather_forces<false, false>(a, b);
+    add_constant_forces(a, b);
+    switch (next) {
+      case AfterForces::kick_drift:
+        fastest = std::max(fastest, plate ? kick_drift<true, true>(a, b) : kick_drift<false, true>(a, b));
+        break;
+      case AfterForces::half_kick:
+        if (plate) half_kick<true>(a, b); else half_kick<false>(a, b);
+        break;
+      case AfterForces::nothing: break;
+    }
+  }
+  if (changed && !early.changes.empty()) {
+    // The list is in pair order: the early pairs' changes go in among the others.
+    const auto mid = static_cast<std::ptrdiff_t>(changed->size());
+    changed->insert(changed->end(), early.changes.begin(), early.changes.end());
+    std::inplace_merge(changed->begin() + static_cast<std::ptrdiff_t>(listed_before), changed->begin() + mid,
+                       changed->end(), [](const ContactChange& x, const ContactChange& y) {
+                         return x.first != y.first ? x.first < y.first : x.second < y.second;
+                       });
+  }
+  return next == AfterForces::kick_drift && drift_vote(share, fastest);
+}
+
+// The constant forces of bodies [begin, end), in the order they were added, after their
+// gather; the tracer's contact force is what the gather left.
+void Simulation::add_constant_forces(long begin, long end) {
+  if (has_tracer_ && begin == 0 && end > 0) {
     tracer_contact_x_ = bodies_.fx[0];
     tracer_contact_y_ = bodies_.fy[0];
   }
   for (const ExternalForce& e : external_) {
-    if (e.body < share.begin || e.body >= share.end) continue;
+    if (e.body < begin || e.body >= end) continue;
     bodies_.fx[e.body] += e.fx;
     bodies_.fy[e.body] += e.fy;
   }
 }
 
+// Bodies [begin, end), begin on a sum block: per body, its pair forces by ascending
+// partner id, then walls and torque.
 template <bool Friction, bool Walls>
-void Simulation::gather_forces() {
+[[gnu::noinline]] void Simulation::gather_forces(long begin, long end) {
   constexpr bool friction = Friction, walls = Walls;
   Bodies& b = bodies_;
   const std::uint32_t* offsets = contacts_.offsets.data();
   const std::uint32_t* incident = contacts_.incident.data();
   const double ly = model_.box_y;
 
-  const Share share = own_share();
   double block_wall = 0.0;
-  for (long i = share.begin; i < share.end; ++i) {
+  for (long i = begin; i < end; ++i) {
     double fx = 0.0, fy = 0.0, ft_sum = 0.0;
     for (std::uint32_t e = offsets[i]; e < offsets[i + 1]; ++e) {
       const std::uint32_t k = incident[e] >> 1;
@@ -395,7 +494,7 @@ void Simulation::gather_forces() {
         wall_spring_top_[i] = 0.0;
       }
       block_wall += wall_fx;
-      if ((i + 1) % kSumBlock == 0 || i + 1 == share.end) {
+      if ((i + 1) % kSumBlock == 0 || i + 1 == end) {
         block_wall_fx_[i / kSumBlock] = block_wall;
         block_wall = 0.0;
       }
@@ -446,17 +545,18 @@ inline double kick_body(Bodies& b, long i, double h, double plate_dv, const Kick
 
 }  // namespace
 
+// Bodies [begin, end), begin on a sum block: the second half-kick, and the plate's force
+// and the grains' momentum per block.
 template <bool PlateFriction>
-void Simulation::half_kick() {
+void Simulation::half_kick(long begin, long end) {
   Bodies& b = bodies_;
   const double h = 0.5 * model_.dt;
   const double plate_dv = model_.plate_friction * model_.gravity * h;  // mu g h
   const KickFactors* factors = kick_factors_.data();
   const std::uint32_t* kind = kick_class_.data();
-  const Share share = own_share();
   const long first_grain = has_tracer_ ? 1 : 0;
   double plate = 0.0, px = 0.0, py = 0.0;
-  for (long i = share.begin; i < share.end; ++i) {
+  for (long i = begin; i < end; ++i) {
     const KickFactors& f = factors[kind[i]];
     const double plate_x = kick_body<PlateFriction>(b, i, h, plate_dv, f);
     if (PlateFriction) plate += plate_x;
@@ -464,7 +564,7 @@ void Simulation::half_kick() {
       px += f.mass * b.vx[i];
       py += f.mass * b.vy[i];
     }
-    if ((i + 1) % kSumBlock == 0 || i + 1 == share.end) {
+    if ((i + 1) % kSumBlock == 0 || i + 1 == end) {
       const long block = i / kSumBlock;
       if (PlateFriction) block_plate_fx_[block] = plate;
       block_px_[block] = px;
@@ -474,14 +574,12 @@ void Simulation::half_kick() {
   }
 }
 
-// The first half-kick fused with the drift and the Verlet-skin check, in one pass over the
-// bodies, after the last step's second half-kick when that step left it pending (that
-// kick's plate and momentum sums are not kept: nothing may read them before the next
-// complete step or complete_kick() renews them). Returns true when some body has moved
-// more than half the skin since the last list rebuild (max is exact in any order, so this
-// never depends on threads).
+// Bodies [begin, end): the last step's pending second half-kick when FinishPendingKick (its
+// plate and momentum sums are not kept: nothing may read them before the next complete
+// step or complete_kick() renews them), the first half-kick and the drift. Returns the
+// grains' largest v^2 after the kick.
 template <bool PlateFriction, bool FinishPendingKick>
-bool Simulation::kick_drift() {
+double Simulation::kick_drift(long begin, long end) {
   Bodies& b = bodies_;
   const double h = 0.5 * model_.dt, dt = model_.dt, lx = model_.box_x, ly = model_.box_y;
   const double plate_dv = model_.plate_friction * model_.gravity * h;
@@ -489,19 +587,18 @@ bool Simulation::kick_drift() {
   const KickFactors* factors = kick_factors_.data();
   const std::uint32_t* kind = kick_class_.data();
   const long first_grain = has_tracer_ ? 1 : 0;
-  double fastest = 0.0;  // the grains' largest v^2 in this drift
-  const Share share = own_share();
-  long i = share.begin;
+  double fastest = 0.0;
+  long i = begin;
   if (kernel_ == PairKernel::avx512 && kick_factors_.size() <= static_cast<std::size_t>(kMaxVectorKickClasses)) {
     // Whole groups of eight in the vector loop; the scalar loop below takes the rest.
-    const long vector_end = share.begin + (share.end - share.begin) / 8 * 8;
+    const long vector_end = begin + (end - begin) / 8 * 8;
     const KickDriftArgs args{b.x.data(), b.y.data(), b.vx.data(), b.vy.data(), b.omega.data(),
                              b.fx.data(), b.fy.data(), b.torque.data(), b.image_x.data(), b.image_y.data(),
                              kind, factors, static_cast<int>(kick_factors_.size()), h, dt, lx, ly, plate_dv, periodic_y};
-    fastest = kick_drift_avx512<PlateFriction, FinishPendingKick>(args, share.begin, vector_end, first_grain);
+    fastest = kick_drift_avx512<PlateFriction, FinishPendingKick>(args, begin, vector_end, first_grain);
     i = vector_end;
   }
-  for (; i < share.end; ++i) {
+  for (; i < end; ++i) {
     const KickFactors& f = factors[kind[i]];
     if (FinishPendingKick) kick_body<PlateFriction>(b, i, h, plate_dv, f);
     kick_body<PlateFriction>(b, i, h, plate_dv, f);
@@ -518,6 +615,16 @@ bool Simulation::kick_drift() {
     b.y[i] = y;
     if (i >= first_grain) fastest = std::max(fastest, vx * vx + vy * vy);
   }
+  return fastest;
+}
+
+// The Verlet-skin check after the share's drift (`fastest`: its grains' largest v^2 in it).
+// Returns true when some body has moved more than half the skin since the last list
+// rebuild (max is exact in any order, so this never depends on threads).
+bool Simulation::drift_vote(Share share, double fastest) {
+  const Bodies& b = bodies_;
+  const double dt = model_.dt, lx = model_.box_x, ly = model_.box_y;
+  const long first_grain = has_tracer_ ? 1 : 0;
   // Two grains closing by half the skin each could touch; so could the tracer closing by
   // its skin less a grain's half skin. Each thread votes for its own bodies (the tracer's
   // owner for the tracer) before the barrier: a rebuild after it renews the reference
@@ -559,10 +666,12 @@ void Simulation::forget_drift_bounds() {
   drift_bounds_.assign(static_cast<std::size_t>(threads_), DriftBound{});
 }
 
-// One parallel region for all the steps: each thread runs every phase on its own share of
-// the bodies, with barriers between the phases, which cost less than starting a team for
-// each (about 1.4 against 3 us on 2 cores here). A step's gather and the next step's
-// kick-drift need no barrier between them: each thread kicks the bodies it gathered.
+// One parallel region for all the steps: each thread works on its own share of the bodies,
+// with barriers between the phases, which cost less than starting a team for each (about
+// 1.4 against 3 us on 2 cores here). A step is the first half-kick and drift, then one
+// pass that evaluates the forces and, body chunk by chunk, goes on at once to the second
+// half-kick and the next step's first half-kick and drift (force_pass). So a step has two
+// barriers: the rebuild vote after the drift, and the one inside the pass.
 void Simulation::advance(long steps, StepEnd end) {
   // The phases' barriers and shares bind to the innermost team: inside a caller's parallel
   // region they would bind to the caller's.
@@ -588,11 +697,15 @@ void Simulation::advance(long steps, StepEnd end) {
     const int thread = omp_get_thread_num();
     if (thread == 0) team = omp_get_num_threads();
     shares_.start(thread);
-    for (long s = 0; s < steps; ++s) {
-      const bool finish_kick = s > 0 || first_finishes_kick;
-      bool moved;
-      if (plate) moved = finish_kick ? kick_drift<true, true>() : kick_drift<true, false>();
-      else moved = finish_kick ? kick_drift<false, true>() : kick_drift<false, false>();
+    const Share share = own_share();
+    double fastest;
+    if (plate) fastest = first_finishes_kick ? kick_drift<true, true>(share.begin, share.end)
+                                             : kick_drift<true, false>(share.begin, share.end);
+    else fastest = first_finishes_kick ? kick_drift<false, true>(share.begin, share.end)
+                                       : kick_drift<false, false>(share.begin, share.end);
+    bool moved = drift_vote(share, fastest);
+    for (long s = 0;; ++s) {
+      // Step s has drifted.
       if (moved) {
         shares_.stop(thread);  // the rebuild is one thread's: not a measure of its speed
 #pragma omp single
@@ -608,11 +721,10 @@ void Simulation::advance(long steps, StepEnd end) {
         shares_.start(thread);
       }
       if (failure) break;  // the same on every thread: read after the single's barrier
-      evaluate_forces();
-      if (complete && s + 1 == steps) {
-        if (plate) half_kick<true>(); else half_kick<false>();
-      }
+      const bool last = s + 1 == steps;
+      moved = force_pass(!last ? AfterForces::kick_drift : complete ? AfterForces::half_kick : AfterForces::nothing);
       if (in_step_lists_) changes_[static_cast<std::size_t>(thread)].end_step();
+      if (last) break;
     }
     shares_.stop(thread);
   }
@@ -653,6 +765,7 @@ void Simulation::team_barrier() {
 
 void Simulation::set_threads(int threads) {
   threads_ = threads < 1 ? 1 : threads;
+  early_.assign(static_cast<std::size_t>(threads_), EarlyPairs{});
   shares_.reset(static_cast<long>(bodies_.size()), threads_, load_balancing_);
   forget_drift_bounds();
 }
@@ -661,6 +774,11 @@ void Simulation::fix_thread_shares(const std::vector<long>& cuts) {
   shares_.fix(cuts);
   load_balancing_ = false;  // until set_load_balancing(true), set_threads() included
   forget_drift_bounds();
+}
+
+void Simulation::set_pass_chunk(long blocks) {
+  if (blocks < 1) throw std::invalid_argument("a force pass chunk needs at least one block of bodies");
+  pass_chunk_ = blocks * kSumBlock;
 }
 
 void Simulation::set_load_balancing(bool on) {
@@ -675,7 +793,8 @@ void Simulation::complete_kick() {
   const bool plate = model_.has_plate_friction();
 #pragma omp parallel num_threads(threads_)
   {
-    if (plate) half_kick<true>(); else half_kick<false>();
+    const Share share = own_share();
+    if (plate) half_kick<true>(share.begin, share.end); else half_kick<false>(share.begin, share.end);
   }
   kick_pending_ = false;
 }

@@ -104,6 +104,12 @@ class Simulation {
   // bits do not depend on the split. Balancing is off until set_load_balancing(true).
   void fix_thread_shares(const std::vector<long>& cuts);
   const std::vector<long>& thread_share_cuts() const { return shares_.cuts(); }
+  // Bodies per chunk of a step's force pass (advance()), in blocks of kSumBlock. The bits
+  // are the same for any size: tests cut the pass into many pieces with small chunks.
+  void set_pass_chunk(long blocks);
+  // 32 blocks (2048 bodies, about 0.5 MB of a step's data, within the L2 cache) was the
+  // fastest of 8 to 512 bodies and the whole share at 971k grains (tests/bench/profile.md).
+  static constexpr long kDefaultPassChunkBlocks = 32;
   // The vector kernel (bitwise equal results; automatic picks the widest the CPU has):
   // avx2 is the pair loop's, avx512 both the pair loop's and the kick-drift's.
   void set_pair_kernel(PairKernel kernel) { kernel_ = resolve_pair_kernel(kernel); }
@@ -163,7 +169,6 @@ class Simulation {
  private:
   struct RestoreTag {};
   Simulation(const Model& model, Bodies bodies, bool has_tracer, int threads, RestoreTag);
-  template <bool Friction> void evaluate_pair_forces();
   void restore_touching_flags();
   // after_drift: the bodies drifted since the last build (a step's rebuild), so an adaptive
   // skin can be chosen from how far; otherwise (a new or restored engine) run.skin.
@@ -171,11 +176,21 @@ class Simulation {
   double largest_squared_drift(long begin, long end) const;
   void sum_grain_momentum();
 
-  void evaluate_forces();
+  // What a force pass does for each body after its forces (advance()).
+  enum class AfterForces { nothing, half_kick, kick_drift };
+  bool force_pass(AfterForces next);
+  template <bool Friction> void pair_forces(long begin, long end, long body_limit);
+  void list_pair_changes(long begin, long end, std::vector<ContactChange>& out) const;
+  // The index of the body's first pair as first body (of the first pair after it if none);
+  // `from` is a pair index not above the answer.
+  long first_pair_of(long body, long from = 0) const;
+  void find_early_pairs(Share share);
   // Per body, its pair forces by ascending partner id, then walls and torque.
-  template <bool Friction, bool Walls> void gather_forces();
-  template <bool PlateFriction> void half_kick();
-  template <bool PlateFriction, bool FinishPendingKick> bool kick_drift();
+  template <bool Friction, bool Walls> void gather_forces(long begin, long end);
+  void add_constant_forces(long begin, long end);
+  template <bool PlateFriction> void half_kick(long begin, long end);
+  template <bool PlateFriction, bool FinishPendingKick> double kick_drift(long begin, long end);
+  bool drift_vote(Share share, double fastest);
   void require_complete(const char* what) const;
   Share own_share() const;  // the calling thread's bodies
   void team_barrier();      // a barrier, left out of the thread's busy time
@@ -187,6 +202,7 @@ class Simulation {
   int threads_;
   ThreadShares shares_;
   bool load_balancing_ = true;
+  long pass_chunk_ = kDefaultPassChunkBlocks * kSumBlock;
   PairKernel kernel_ = resolve_pair_kernel(PairKernel::automatic);
   long step_ = 0;
   ContactList contacts_;
@@ -218,6 +234,17 @@ class Simulation {
   bool list_changes_ = false, in_step_lists_ = false;  // asked for; filled by the last advance()
   bool failed_step_ = false;  // a step threw part-way (its list rebuild failed)
   bool kick_pending_ = false;  // the last step left its second half-kick (StepEnd)
+  // Per thread: the runs of its share's bodies whose pairs reach beyond the share, for the
+  // list build and share they were found for, and their contact changes in the pass.
+  struct EarlyRun {
+    long body_begin, body_end, pair_begin, pair_end;
+  };
+  struct alignas(64) EarlyPairs {
+    long build = -1, begin = -1, end = -1;
+    std::vector<EarlyRun> runs;
+    std::vector<ContactChange> changes;
+  };
+  std::vector<EarlyPairs> early_;
   std::vector<std::uint8_t> rebuild_votes_;  // per thread: a body of its share needs a rebuild
   // Per thread: a bound on how far its share's grains have moved since the list was built
   // (the sum of dt |v|max over the steps since it last looked); one cache line each.

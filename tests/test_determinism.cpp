@@ -552,6 +552,64 @@ TEST(Determinism, MovingThreadSharesNeverChangeTheBits) {
   }
 }
 
+// A step's force pass goes chunk by chunk of bodies (pair forces, gather, the next kicks and
+// drift), after the pairs that reach into other threads' shares (Simulation::force_pass).
+// Its chunks and those early pairs must never change the bits: here chunks of one and three
+// blocks (so many chunks per share, and early runs that span chunk ends) on one, two and
+// three threads, with the cuts jumping before every step, against one thread with the
+// default chunk, comparing every step's contact changes and every complete step's digest.
+TEST(Determinism, ForcePassChunksNeverChangeTheBits) {
+  std::uint64_t lcg = 777;
+  auto next = [&lcg](long below) {
+    lcg = lcg * 6364136223846793005ULL + 1442695040888963407ULL;
+    return static_cast<long>((lcg >> 33) % static_cast<std::uint64_t>(below));
+  };
+  for (const CiScene& scene : ci_scenes()) {
+    const Scenario s = ci_scenario(scene.overrides);
+    const SceneSetup setup = build_scene(s, "");
+    const long blocks = sum_blocks(static_cast<long>(setup.bodies.size()));
+    ASSERT_GE(blocks, 6) << scene.name << ": too few bodies for several chunks per share";
+    for (const long chunk : {1L, 3L}) {
+      for (const int threads : {1, 2, 3}) {
+        Simulation reference(s.model(), setup.bodies, setup.has_tracer, 1);
+        Simulation chunked(s.model(), setup.bodies, setup.has_tracer, threads);
+        chunked.set_pass_chunk(chunk);
+        reference.list_contact_changes(true);
+        chunked.list_contact_changes(true);
+        std::vector<ContactChange> a, b;
+        long changes = 0;
+        for (int k = 1; k <= 1500; ++k) {
+          if (threads > 1) {
+            std::vector<long> cuts = {0};
+            for (int t = 1; t < threads; ++t) cuts.push_back(next(blocks + 1));
+            cuts.push_back(blocks);
+            std::sort(cuts.begin(), cuts.end());
+            chunked.fix_thread_shares(cuts);
+          }
+          const StepEnd end = k % 7 == 0 ? StepEnd::complete : StepEnd::kick_pending;
+          reference.step(end);
+          chunked.step(end);
+          reference.contact_changes(a);
+          chunked.contact_changes(b);
+          changes += static_cast<long>(a.size());
+          ASSERT_TRUE(same_changes(a, b)) << scene.name << ": chunk " << chunk << ", threads " << threads << ", step " << k;
+          if (end == StepEnd::complete)
+            ASSERT_EQ(reference.state_digest(), chunked.state_digest())
+                << scene.name << ": chunk " << chunk << ", threads " << threads << ", step " << k;
+        }
+        EXPECT_GT(changes, 0) << scene.name << ": no contact changed, so the lists were not compared";
+        // Several steps at once (one parallel region) as well.
+        reference.advance(40);
+        chunked.advance(40);
+        EXPECT_EQ(reference.state_digest(), chunked.state_digest()) << scene.name << ": advance, chunk " << chunk;
+      }
+    }
+  }
+  const SceneSetup setup = build_scene(ci_scenario(), "");
+  Simulation sim(ci_scenario().model(), setup.bodies, setup.has_tracer, 1);
+  EXPECT_THROW(sim.set_pass_chunk(0), std::invalid_argument);
+}
+
 // The list is rebuilt exactly at the steps where a grain has moved more than half the
 // skin since the last build, or the tracer more than its reach (engine: kick_drift). The
 // engine looks at the displacements only when a bound on them (dt |v|max summed) could

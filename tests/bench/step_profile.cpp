@@ -1,8 +1,9 @@
 // Step-loop profile of one scene: timing of the bare engine step (no output), the contact
 // list's shape (candidate pairs and touching pairs per body, rebuilds), and the digest, so
 // that a kernel change can be timed and checked for identical bits in one run.
-// DRAGSIM_BALANCE=0 keeps the threads' shares equal (no load balancing).
-//   [DRAGSIM_PAIR_KERNEL=scalar|avx2|avx512] [DRAGSIM_BALANCE=0] dragsim_step_profile SCENARIO.toml [INITIAL|-] [steps] [threads]
+// DRAGSIM_BALANCE=0 keeps the threads' shares equal (no load balancing); DRAGSIM_PASS_CHUNK
+// sets the force pass's chunk in blocks of 64 bodies (Simulation::set_pass_chunk).
+//   [DRAGSIM_PAIR_KERNEL=scalar|avx2|avx512] [DRAGSIM_BALANCE=0] [DRAGSIM_PASS_CHUNK=blocks] dragsim_step_profile SCENARIO.toml [INITIAL|-] [steps] [threads]
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
@@ -31,6 +32,7 @@ int main(int argc, char** argv) {
   if (kernel) sim.set_pair_kernel(parse_pair_kernel(kernel));
   const char* balance = std::getenv("DRAGSIM_BALANCE");
   if (balance && std::string(balance) == "0") sim.set_load_balancing(false);
+  if (const char* chunk = std::getenv("DRAGSIM_PASS_CHUNK")) sim.set_pass_chunk(std::atol(chunk));
   sim.run(100);  // warm caches and the first rebuilds
   const long rebuilds0 = sim.contacts().rebuild_count();
   const auto t0 = std::chrono::steady_clock::now();
