@@ -19,7 +19,7 @@ struct PairForceArgs {
   double *fx, *fy, *ft;                             // per-pair force on `first`; f_t along t
   double kn, eta_n, kt, eta_t, mu, dt, lx, ly;
   bool periodic_y, clip;
-  long bodies;  // the length of the body arrays (a vector loop may load eight in a row)
+  long bodies;  // loads stay below this body (a vector loop may load eight in a row, and prefetch)
 };
 
 // Pairs [begin, end). Friction = false never reads or writes spring and ft.

@@ -55,6 +55,12 @@ inline void update_flags(std::uint8_t* flags, unsigned now) {
 
 }  // namespace
 
+// The second bodies of a block of pairs lie up to about 150 ids above its first ones (ids
+// follow space in short columns), and gathered loads do not train the hardware's stream
+// prefetcher: so the bodies this far ahead are asked for in advance. At 971k grains, where
+// the bodies come from DRAM, it took 2.5% off a step (192 against 0, 320 and 512); at 15k
+// it changed nothing (tests/bench/profile.md). A prefetch never changes a value.
+constexpr long kPrefetchAhead = 192;
 template <bool Friction>
 void pair_forces_avx512(const PairForceArgs& a, long begin, long end) {
   const __m512d zero = _mm512_setzero_pd(), one = _mm512_set1_pd(1.0);
@@ -69,6 +75,14 @@ void pair_forces_avx512(const PairForceArgs& a, long begin, long end) {
     const std::uint32_t* i = a.first + k;
     const std::uint32_t* j = a.second + k;
     const FirstLanes fi = first_lanes(i, a.bodies);
+    if (const long ahead = static_cast<long>(i[0]) + kPrefetchAhead; ahead < a.bodies) {
+      __builtin_prefetch(a.x + ahead);
+      __builtin_prefetch(a.y + ahead);
+      __builtin_prefetch(a.vx + ahead);
+      __builtin_prefetch(a.vy + ahead);
+      __builtin_prefetch(a.omega + ahead);
+      __builtin_prefetch(a.radius + ahead);
+    }
     const __m512d dx = minimum_image8(_mm512_sub_pd(gather_first(a.x, i, fi), gather(a.x, j)), half_x, neg_half_x, box_x);
     __m512d dy = _mm512_sub_pd(gather_first(a.y, i, fi), gather(a.y, j));
     if (a.periodic_y) dy = minimum_image8(dy, half_y, neg_half_y, box_y);

@@ -593,9 +593,10 @@ TEST(Determinism, ForcePassChunksNeverChangeTheBits) {
           chunked.contact_changes(b);
           changes += static_cast<long>(a.size());
           ASSERT_TRUE(same_changes(a, b)) << scene.name << ": chunk " << chunk << ", threads " << threads << ", step " << k;
-          if (end == StepEnd::complete)
+          if (end == StepEnd::complete) {
             ASSERT_EQ(reference.state_digest(), chunked.state_digest())
                 << scene.name << ": chunk " << chunk << ", threads " << threads << ", step " << k;
+          }
         }
         EXPECT_GT(changes, 0) << scene.name << ": no contact changed, so the lists were not compared";
         // Several steps at once (one parallel region) as well.
