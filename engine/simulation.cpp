@@ -257,11 +257,9 @@ void Simulation::add_external_force(std::uint32_t body, double fx, double fy) {
   bodies_.fy[body] += fy;
 }
 
-// The pair loop on pairs [begin, end). A vector loop may load up to eight bodies in a row
-// from a pair's first body: body_limit keeps those loads below the bodies another thread
-// may be drifting meanwhile (the pass below), though the lanes it uses never reach them.
+// The pair loop on pairs [begin, end).
 template <bool Friction>
-void Simulation::pair_forces(long begin, long end, long body_limit) {
+void Simulation::pair_forces(long begin, long end) {
   if (begin >= end) return;
   const Bodies& b = bodies_;
   PairForceArgs a{b.x.data(), b.y.data(), b.vx.data(), b.vy.data(), b.omega.data(), b.radius.data(),
@@ -269,7 +267,8 @@ void Simulation::pair_forces(long begin, long end, long body_limit) {
                   contacts_.touching.data(), pair_fx_.data(), pair_fy_.data(), pair_ft_.data(),
                   model_.normal_stiffness, model_.normal_damping, model_.tangential_stiffness,
                   model_.tangential_damping, model_.grain_friction, model_.dt, model_.box_x, model_.box_y,
-                  model_.y_boundary == YBoundary::periodic, model_.clip_normal_force, body_limit};
+                  model_.y_boundary == YBoundary::periodic, model_.clip_normal_force,
+                  static_cast<long>(b.size())};
   switch (kernel_) {
     case PairKernel::avx512: pair_forces_avx512<Friction>(a, begin, end); break;
     case PairKernel::avx2: pair_forces_avx2<Friction>(a, begin, end); break;
@@ -301,33 +300,6 @@ long Simulation::first_pair_of(long body, long from) const {
   return std::lower_bound(first + low, first + high, id) - first;
 }
 
-// The share's pairs whose second body lies beyond the share: they read bodies that another
-// thread drifts in the pass, so they are computed before it (the tracer's, the first
-// bodies of the next share, and across the seam of a periodic box). All of a body's pairs
-// go together, and bodies less than a block apart join one run, so that the pass is cut
-// into few pieces. Found again only for a new list or new shares.
-void Simulation::find_early_pairs(Share share) {
-  EarlyPairs& e = early_[thread_index()];
-  if (e.build == contacts_.rebuild_count() && e.begin == share.begin && e.end == share.end) return;
-  e.build = contacts_.rebuild_count();
-  e.begin = share.begin;
-  e.end = share.end;
-  e.runs.clear();
-  const std::uint32_t* first = contacts_.first.data();
-  const std::uint32_t* second = contacts_.second.data();
-  const long end = first_pair_of(share.end);
-  for (long p = first_pair_of(share.begin); p < end; ++p) {
-    if (second[p] < share.end) continue;
-    const long body = first[p];
-    if (!e.runs.empty() && body - e.runs.back().body_end < kSumBlock) e.runs.back().body_end = body + 1;
-    else e.runs.push_back({body, body + 1, 0, 0});
-  }
-  for (EarlyRun& r : e.runs) {
-    r.pair_begin = first_pair_of(r.body_begin);
-    r.pair_end = first_pair_of(r.body_end);
-  }
-}
-
 namespace {
 
 // One flat wall contact, in the wall's own frame: n points into the body, t = e_z x n.
@@ -355,52 +327,38 @@ constexpr double kSign[2] = {1.0, -1.0};
 
 }  // namespace
 
-// One force evaluation over the calling thread's share, and then, chunk by chunk of bodies
-// in id order, what follows it for those bodies (`next`), so that each body's lines are
-// loaded once per step instead of once per phase. This is exact: a body's gather needs only
-// pairs whose first body is not above it (done in this chunk or before), and a chunk's pairs
-// read only bodies not below their first body (not yet kicked or drifted). The pairs that
-// reach into other shares go first, before a barrier (find_early_pairs). Returns the
-// rebuild vote when `next` is the kick-drift.
+// One force evaluation over the calling thread's share, and what follows it for each body
+// (`next`), chunk by chunk of bodies in id order. A thread alone does the pair forces chunk
+// by chunk too, so that each body's lines are loaded once per step instead of once per
+// phase: this is exact, since a body's gather needs only pairs whose first body is not
+// above it (done in its chunk or before), and a chunk's pairs read only bodies not below
+// their first (not yet kicked or drifted). In a team, another thread's pairs read this
+// share's first and last bodies: all pair forces come first, then a barrier. (Chunked
+// pairs for a team too, with the pairs that reach into other shares done first and a flag
+// per thread in place of the barrier, measured no faster on two threads, with more code:
+// tests/bench/profile.md.) Returns the rebuild vote when `next` is the kick-drift.
 bool Simulation::force_pass(AfterForces next) {
   const Share share = own_share();
-  find_early_pairs(share);
-  EarlyPairs& early = early_[thread_index()];
+  const bool alone = omp_get_num_threads() == 1;
   const bool friction = model_.frictional_grains(), walls = model_.has_walls(), plate = model_.has_plate_friction();
-  const long bodies = static_cast<long>(bodies_.size());
-  auto pairs = [&](long begin, long end, long body_limit) {
-    if (friction) pair_forces<true>(begin, end, body_limit);
-    else pair_forces<false>(begin, end, body_limit);
-  };
-  early.changes.clear();
-  for (const EarlyRun& r : early.runs) {
-    pairs(r.pair_begin, r.pair_end, bodies);
-    if (in_step_lists_) list_pair_changes(r.pair_begin, r.pair_end, early.changes);
-  }
-  team_barrier();  // from here each thread reads and writes only its own share's bodies
-
   std::vector<ContactChange>* changed = in_step_lists_ ? &changes_[thread_index()].pairs : nullptr;
-  const std::size_t listed_before = changed ? changed->size() : 0;
+  // The pairs from p on whose first body is below `end`; returns the pair after them.
+  auto pairs_below = [&](long end, long p) {
+    const long q = first_pair_of(end, p);
+    if (friction) pair_forces<true>(p, q);
+    else pair_forces<false>(p, q);
+    if (changed) list_pair_changes(p, q, *changed);
+    return q;
+  };
+  long p = first_pair_of(share.begin);
+  if (!alone) {
+    pairs_below(share.end, p);
+    team_barrier();  // the gather reads pairs of other threads
+  }
   double fastest = 0.0;
-  std::size_t run = 0;             // the first early run not wholly below `body`
-  long p = first_pair_of(share.begin);  // the first pair of `body`
   for (long a = share.begin; a < share.end; a += pass_chunk_) {
     const long b = std::min(share.end, a + pass_chunk_);
-    // The chunk's pairs, less those done early.
-    for (long body = a; body < b;) {
-      while (run < early.runs.size() && early.runs[run].body_end <= body) ++run;
-      if (run < early.runs.size() && early.runs[run].body_begin <= body) {
-        body = early.runs[run].body_end;
-        p = early.runs[run].pair_end;
-        continue;
-      }
-      const long stop = run < early.runs.size() ? std::min(b, early.runs[run].body_begin) : b;
-      const long q = first_pair_of(stop, p);
-      pairs(p, q, share.end);
-      if (changed) list_pair_changes(p, q, *changed);
-      body = stop;
-      p = q;
-    }
+    if (alone) p = pairs_below(b, p);
     if (friction && walls) gather_forces<true, true>(a, b);
     else if (friction) gather_forces<true, false>(a, b);
     else if (walls) gather_forces<false, true>(a, b);
@@ -415,15 +373,6 @@ bool Simulation::force_pass(AfterForces next) {
         break;
       case AfterForces::nothing: break;
     }
-  }
-  if (changed && !early.changes.empty()) {
-    // The list is in pair order: the early pairs' changes go in among the others.
-    const auto mid = static_cast<std::ptrdiff_t>(changed->size());
-    changed->insert(changed->end(), early.changes.begin(), early.changes.end());
-    std::inplace_merge(changed->begin() + static_cast<std::ptrdiff_t>(listed_before), changed->begin() + mid,
-                       changed->end(), [](const ContactChange& x, const ContactChange& y) {
-                         return x.first != y.first ? x.first < y.first : x.second < y.second;
-                       });
   }
   return next == AfterForces::kick_drift && drift_vote(share, fastest);
 }
@@ -765,7 +714,6 @@ void Simulation::team_barrier() {
 
 void Simulation::set_threads(int threads) {
   threads_ = threads < 1 ? 1 : threads;
-  early_.assign(static_cast<std::size_t>(threads_), EarlyPairs{});
   shares_.reset(static_cast<long>(bodies_.size()), threads_, load_balancing_);
   forget_drift_bounds();
 }

@@ -107,8 +107,8 @@ class Simulation {
   // Bodies per chunk of a step's force pass (advance()), in blocks of kSumBlock. The bits
   // are the same for any size: tests cut the pass into many pieces with small chunks.
   void set_pass_chunk(long blocks);
-  // 32 blocks (2048 bodies, about 0.5 MB of a step's data, within the L2 cache) was the
-  // fastest of 8 to 512 bodies and the whole share at 971k grains (tests/bench/profile.md).
+  // 32 blocks (2048 bodies, about 0.5 MB of a step's data) was the fastest of 512 to 8192
+  // bodies and the whole share at 971k grains on one thread (tests/bench/profile.md).
   static constexpr long kDefaultPassChunkBlocks = 32;
   // The vector kernel (bitwise equal results; automatic picks the widest the CPU has):
   // avx2 is the pair loop's, avx512 both the pair loop's and the kick-drift's.
@@ -179,12 +179,11 @@ class Simulation {
   // What a force pass does for each body after its forces (advance()).
   enum class AfterForces { nothing, half_kick, kick_drift };
   bool force_pass(AfterForces next);
-  template <bool Friction> void pair_forces(long begin, long end, long body_limit);
+  template <bool Friction> void pair_forces(long begin, long end);
   void list_pair_changes(long begin, long end, std::vector<ContactChange>& out) const;
   // The index of the body's first pair as first body (of the first pair after it if none);
   // `from` is a pair index not above the answer.
   long first_pair_of(long body, long from = 0) const;
-  void find_early_pairs(Share share);
   // Per body, its pair forces by ascending partner id, then walls and torque.
   template <bool Friction, bool Walls> void gather_forces(long begin, long end);
   void add_constant_forces(long begin, long end);
@@ -234,17 +233,6 @@ class Simulation {
   bool list_changes_ = false, in_step_lists_ = false;  // asked for; filled by the last advance()
   bool failed_step_ = false;  // a step threw part-way (its list rebuild failed)
   bool kick_pending_ = false;  // the last step left its second half-kick (StepEnd)
-  // Per thread: the runs of its share's bodies whose pairs reach beyond the share, for the
-  // list build and share they were found for, and their contact changes in the pass.
-  struct EarlyRun {
-    long body_begin, body_end, pair_begin, pair_end;
-  };
-  struct alignas(64) EarlyPairs {
-    long build = -1, begin = -1, end = -1;
-    std::vector<EarlyRun> runs;
-    std::vector<ContactChange> changes;
-  };
-  std::vector<EarlyPairs> early_;
   std::vector<std::uint8_t> rebuild_votes_;  // per thread: a body of its share needs a rebuild
   // Per thread: a bound on how far its share's grains have moved since the list was built
   // (the sum of dt |v|max over the steps since it last looked); one cache line each.

@@ -552,12 +552,12 @@ TEST(Determinism, MovingThreadSharesNeverChangeTheBits) {
   }
 }
 
-// A step's force pass goes chunk by chunk of bodies (pair forces, gather, the next kicks and
-// drift), after the pairs that reach into other threads' shares (Simulation::force_pass).
-// Its chunks and those early pairs must never change the bits: here chunks of one and three
-// blocks (so many chunks per share, and early runs that span chunk ends) on one, two and
-// three threads, with the cuts jumping before every step, against one thread with the
-// default chunk, comparing every step's contact changes and every complete step's digest.
+// A step's force pass goes chunk by chunk of bodies: pair forces (a thread alone), gather,
+// the next kicks and drift (Simulation::force_pass). Its chunks must never change the bits:
+// here chunks of one and three blocks (so many chunks per share, and pairs that span chunk
+// ends) on one, two and three threads, with the cuts jumping before every step, against one
+// thread with the default chunk (one chunk for these scenes), comparing every step's
+// contact changes and every complete step's digest.
 TEST(Determinism, ForcePassChunksNeverChangeTheBits) {
   std::uint64_t lcg = 777;
   auto next = [&lcg](long below) {
