@@ -185,7 +185,7 @@ class Simulation {
   // `from` is a pair index not above the answer.
   long first_pair_of(long body, long from = 0) const;
   // Per body, its pair forces by ascending partner id, then walls and torque.
-  template <bool Friction, bool Walls> void gather_forces(long begin, long end);
+  template <bool Friction, bool Walls> [[gnu::noinline]] void gather_forces(long begin, long end);
   void add_constant_forces(long begin, long end);
   template <bool PlateFriction> void half_kick(long begin, long end);
   template <bool PlateFriction, bool FinishPendingKick> double kick_drift(long begin, long end);
