@@ -1,4 +1,4 @@
-// The step's first body loop (kick, kick, drift) on eight bodies per instruction. The
+// The kick-drift body loop (kick, kick, drift) on eight bodies per instruction. The
 // vector loop performs kick_body's and the drift's IEEE operations lane by lane in the same
 // order, so its bits are the scalar loop's (engine/simulation.cpp); a test compares the two
 // step by step. Chosen with the AVX-512 pair loop (PairKernel::avx512); the AVX2 kernel

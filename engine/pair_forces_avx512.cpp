@@ -80,7 +80,7 @@ void pair_forces_avx512(const PairForceArgs& a, long begin, long end) {
       __builtin_prefetch(a.y + ahead);
       __builtin_prefetch(a.vx + ahead);
       __builtin_prefetch(a.vy + ahead);
-      __builtin_prefetch(a.omega + ahead);
+      if (Friction) __builtin_prefetch(a.omega + ahead);
       __builtin_prefetch(a.radius + ahead);
     }
     const __m512d dx = minimum_image8(_mm512_sub_pd(gather_first(a.x, i, fi), gather(a.x, j)), half_x, neg_half_x, box_x);

@@ -332,11 +332,11 @@ constexpr double kSign[2] = {1.0, -1.0};
 // by chunk too, so that each body's lines are loaded once per step instead of once per
 // phase: this is exact, since a body's gather needs only pairs whose first body is not
 // above it (done in its chunk or before), and a chunk's pairs read only bodies not below
-// their first (not yet kicked or drifted). In a team, another thread's pairs read this
-// share's first and last bodies: all pair forces come first, then a barrier. (Chunked
-// pairs for a team too, with the pairs that reach into other shares done first and a flag
-// per thread in place of the barrier, measured no faster on two threads, with more code:
-// tests/bench/profile.md.) Returns the rebuild vote when `next` is the kick-drift.
+// their first (not yet kicked or drifted). In a team, other threads' pairs read bodies of
+// this share (its first and last bodies, and any near the tracer, through the tracer's
+// pairs and the periodic seam): all pair forces come first, then a barrier (chunked pairs
+// for teams measured no faster: tests/bench/profile.md). Every thread of the team calls it
+// (it holds barriers); returns the rebuild vote when `next` is the kick-drift.
 bool Simulation::force_pass(AfterForces next) {
   const Share share = own_share();
   const bool alone = omp_get_num_threads() == 1;
@@ -617,10 +617,11 @@ void Simulation::forget_drift_bounds() {
 
 // One parallel region for all the steps: each thread works on its own share of the bodies,
 // with barriers between the phases, which cost less than starting a team for each (about
-// 1.4 against 3 us on 2 cores here). A step is the first half-kick and drift, then one
-// pass that evaluates the forces and, body chunk by chunk, goes on at once to the second
-// half-kick and the next step's first half-kick and drift (force_pass). So a step has two
-// barriers: the rebuild vote after the drift, and the one inside the pass.
+// 1.4 against 3 us on 2 cores here). The first step starts with its first half-kick and
+// drift; then each step is one pass (force_pass) that evaluates the forces and, chunk by
+// chunk of bodies, goes on at once to the second half-kick and the next step's first
+// half-kick and drift. A team's step has two barriers (after the pair forces, and after
+// the rebuild vote), and a list rebuild one more.
 void Simulation::advance(long steps, StepEnd end) {
   // The phases' barriers and shares bind to the innermost team: inside a caller's parallel
   // region they would bind to the caller's.
@@ -726,7 +727,8 @@ void Simulation::fix_thread_shares(const std::vector<long>& cuts) {
 
 void Simulation::set_pass_chunk(long blocks) {
   if (blocks < 1) throw std::invalid_argument("a force pass chunk needs at least one block of bodies");
-  pass_chunk_ = blocks * kSumBlock;
+  // More than all the bodies is all the bodies (and keeps the chunk ends from overflowing).
+  pass_chunk_ = std::min(blocks, sum_blocks(static_cast<long>(bodies_.size()))) * kSumBlock;
 }
 
 void Simulation::set_load_balancing(bool on) {

@@ -178,6 +178,8 @@ class Simulation {
 
   // What a force pass does for each body after its forces (advance()).
   enum class AfterForces { nothing, half_kick, kick_drift };
+  // The forces of the calling thread's share and then `next`, chunk by chunk; called by
+  // every thread of the team (it holds barriers). Returns the rebuild vote after a drift.
   bool force_pass(AfterForces next);
   template <bool Friction> void pair_forces(long begin, long end);
   void list_pair_changes(long begin, long end, std::vector<ContactChange>& out) const;
@@ -189,6 +191,8 @@ class Simulation {
   void add_constant_forces(long begin, long end);
   template <bool PlateFriction> void half_kick(long begin, long end);
   template <bool PlateFriction, bool FinishPendingKick> double kick_drift(long begin, long end);
+  // Whether some body has moved far enough for a list rebuild; every thread of the team
+  // calls it (a barrier) and gets the same answer.
   bool drift_vote(Share share, double fastest);
   void require_complete(const char* what) const;
   Share own_share() const;  // the calling thread's bodies
@@ -210,7 +214,7 @@ class Simulation {
   std::vector<double> pair_fx_, pair_fy_, pair_ft_;
   // Per-body wall springs.
   std::vector<double> wall_spring_bottom_, wall_spring_top_;
-  // Per block of 64 bodies (whole blocks per thread): x-forces of the walls and the plate,
+  // Per block of 64 bodies (whole blocks per thread and per chunk of a force pass): x-forces of the walls and the plate,
   // and the grains' momentum, so that these sums need no pass of their own and come out
   // the same for any thread count.
   std::vector<double> block_wall_fx_, block_plate_fx_, block_px_, block_py_;

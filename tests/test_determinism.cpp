@@ -577,8 +577,11 @@ TEST(Determinism, ForcePassChunksNeverChangeTheBits) {
         reference.list_contact_changes(true);
         chunked.list_contact_changes(true);
         std::vector<ContactChange> a, b;
-        long changes = 0;
-        for (int k = 1; k <= 1500; ++k) {
+        long changes = 0, completes = 0;
+        // Stretches of 1 to 20 steps in one advance() (the kick-drift inside the pass is
+        // what they run), each ending complete or with its kick pending; the cuts jump
+        // before each.
+        while (reference.step_count() < 1500) {
           if (threads > 1) {
             std::vector<long> cuts = {0};
             for (int t = 1; t < threads; ++t) cuts.push_back(next(blocks + 1));
@@ -586,23 +589,29 @@ TEST(Determinism, ForcePassChunksNeverChangeTheBits) {
             std::sort(cuts.begin(), cuts.end());
             chunked.fix_thread_shares(cuts);
           }
-          const StepEnd end = k % 7 == 0 ? StepEnd::complete : StepEnd::kick_pending;
-          reference.step(end);
-          chunked.step(end);
-          reference.contact_changes(a);
-          chunked.contact_changes(b);
-          changes += static_cast<long>(a.size());
-          ASSERT_TRUE(same_changes(a, b)) << scene.name << ": chunk " << chunk << ", threads " << threads << ", step " << k;
+          const long steps = 1 + next(20);
+          const StepEnd end = next(3) == 0 ? StepEnd::complete : StepEnd::kick_pending;
+          const long from = reference.step_count() + 1;
+          reference.advance(steps, end);
+          chunked.advance(steps, end);
+          for (long step = from; step <= reference.step_count(); ++step) {
+            reference.contact_changes(step, a);
+            chunked.contact_changes(step, b);
+            changes += static_cast<long>(a.size());
+            ASSERT_TRUE(same_changes(a, b))
+                << scene.name << ": chunk " << chunk << ", threads " << threads << ", step " << step;
+          }
           if (end == StepEnd::complete) {
+            ++completes;
             ASSERT_EQ(reference.state_digest(), chunked.state_digest())
-                << scene.name << ": chunk " << chunk << ", threads " << threads << ", step " << k;
+                << scene.name << ": chunk " << chunk << ", threads " << threads << ", step " << reference.step_count();
+            ASSERT_EQ(reference.force_balance().wall_x, chunked.force_balance().wall_x) << scene.name;
+            ASSERT_EQ(reference.force_balance().plate_x, chunked.force_balance().plate_x) << scene.name;
           }
         }
         EXPECT_GT(changes, 0) << scene.name << ": no contact changed, so the lists were not compared";
-        // Several steps at once (one parallel region) as well.
-        reference.advance(40);
-        chunked.advance(40);
-        EXPECT_EQ(reference.state_digest(), chunked.state_digest()) << scene.name << ": advance, chunk " << chunk;
+        EXPECT_GT(completes, 10) << scene.name;
+        EXPECT_GT(chunked.contacts().rebuild_count(), 1) << scene.name << ": no list rebuild inside an advance";
       }
     }
   }
