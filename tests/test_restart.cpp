@@ -390,14 +390,19 @@ TEST_F(Restart, ResumeOnFinishedRunAndWithoutCheckpoints) {
 }
 
 // SIGINT and SIGTERM finish the steps under way, write a checkpoint at the step they stop at
-// and exit 1 with a message; SIGKILL at random moments loses at most what followed the last
-// checkpoint. Either way resume reaches the unbroken run's digest. At least 7 of the 10
-// kills must land mid-run (30000 steps take several seconds here; each strike comes within
-// 0.6 s of the first periodic checkpoint), or the test proves nothing about a kill.
+// and exit 1 with a message (or, arriving after the last step, let the run finish: they never
+// kill it); SIGKILL at random moments loses at most what followed the last checkpoint.
+// Either way resume reaches the unbroken run's digest. The strikes are timed from the
+// unbroken run's own duration (under a second here), so that at least 7 of the 10 kills and
+// one of the two stop signals land mid-run on any machine, or the test proves nothing.
 TEST_F(Restart, InterruptedAndKilledRunsResumeExactly) {
   const fs::path ref = root_ / "long_whole";
   const std::string longer = " --steps 30000";
+  const auto started = std::chrono::steady_clock::now();
   ASSERT_EQ(sh(kBinary + " run " + kDemo + " --out " + ref.string() + " --quiet" + longer + sets()), 0);
+  const auto run_ms = std::chrono::duration_cast<std::chrono::milliseconds>(std::chrono::steady_clock::now() - started).count();
+  const int kill_window_ms = std::max(1, static_cast<int>(0.6 * static_cast<double>(run_ms)));
+  int stops_mid_run = 0;
   // One SIGINT, then SIGKILLs at seeded random moments (seed fixed so failures repeat).
   std::srand(20261212);
   std::vector<int> strikes = {SIGINT, SIGTERM};
@@ -414,20 +419,29 @@ TEST_F(Restart, InterruptedAndKilledRunsResumeExactly) {
     // Wait until the run is stepping (its first periodic checkpoint exists), then strike.
     for (int k = 0; k < 400 && !fs::exists(dir / "checkpoints/step_000000000500.h5"); ++k)
       std::this_thread::sleep_for(std::chrono::milliseconds(25));
-    std::this_thread::sleep_for(std::chrono::milliseconds(std::rand() % 600));
+    // A stop signal at once (the run has most of its steps ahead); a kill anywhere in the
+    // first 60% of the run's time.
+    const int delay_ms = std::rand() % kill_window_ms;
+    if (signal_number == SIGKILL) std::this_thread::sleep_for(std::chrono::milliseconds(delay_ms));
     kill(pid, signal_number);
     int status = 0;
     waitpid(pid, &status, 0);
     if (signal_number != SIGKILL) {
-      ASSERT_TRUE(WIFEXITED(status));
-      EXPECT_EQ(WEXITSTATUS(status), 1);
-      const std::string log = slurp(dir / "log.txt");
-      const std::string said = "interrupted by signal " + std::to_string(signal_number) + " at step ";
-      const std::size_t at = log.find(said);
-      ASSERT_NE(at, std::string::npos) << log;
-      const long stopped = std::stol(log.substr(at + said.size()));
-      EXPECT_TRUE(fs::exists(RunDirectory(dir).checkpoint(stopped))) << "no checkpoint at the interrupted step " << stopped;
-      EXPECT_LT(stopped, 30000);
+      ASSERT_TRUE(WIFEXITED(status)) << "signal " << signal_number << " killed the run instead of stopping it";
+      if (WEXITSTATUS(status) == 0) {
+        // It came after the last step: the run finished, and must be whole (checked below).
+        EXPECT_NE(slurp(dir / "log.txt").find("done: step 30000"), std::string::npos);
+      } else {
+        ++stops_mid_run;
+        EXPECT_EQ(WEXITSTATUS(status), 1);
+        const std::string log = slurp(dir / "log.txt");
+        const std::string said = "interrupted by signal " + std::to_string(signal_number) + " at step ";
+        const std::size_t at = log.find(said);
+        ASSERT_NE(at, std::string::npos) << log;
+        const long stopped = std::stol(log.substr(at + said.size()));
+        EXPECT_TRUE(fs::exists(RunDirectory(dir).checkpoint(stopped))) << "no checkpoint at the interrupted step " << stopped;
+        EXPECT_LT(stopped, 30000);
+      }
     } else if (WIFSIGNALED(status)) {
       ++kills_mid_run;
     } else {
@@ -442,6 +456,7 @@ TEST_F(Restart, InterruptedAndKilledRunsResumeExactly) {
     EXPECT_EQ(events_of(dir), events_of(ref)) << "signal " << signal_number;
   }
   EXPECT_GE(kills_mid_run, 7) << "too few SIGKILLs landed while the run was stepping";
+  EXPECT_GE(stops_mid_run, 1) << "no SIGINT or SIGTERM landed while the run was stepping";
 }
 
 // A full disk ends the run with a message that names the problem (exit 1), and the last

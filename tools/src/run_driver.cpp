@@ -418,7 +418,8 @@ int drive_run_logged(Simulation& sim, const Scenario& scenario, const RunDirecto
   sim.complete_kick();  // a signal may have stopped the loop after a kick_pending step
   const double loop_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - loop_start).count();
   progress.finish();
-  signals.restore();
+  // The stop handlers stay until the last checkpoint and the summary are written: a signal
+  // that comes now only asks a finishing run to stop, and must not kill it mid-write.
   if (const std::string problem = stability_problem(sim, small_diameter, contact_time); !problem.empty())
     throw RunFailure(problem + ". Stopped without writing this state; the last checkpoint (step " +
                      std::to_string(outputs.last_checkpoint()) + ") is kept");
@@ -434,7 +435,8 @@ int drive_run_logged(Simulation& sim, const Scenario& scenario, const RunDirecto
     << " s, " << (done ? loop_seconds * 1e9 / (static_cast<double>(done) * sim.bodies().size()) : 0.0)
     << " ns per particle-step), digest " << hex_digest(sim.state_digest());
   say(m.str());
-  if (stop_signal) {
+  signals.restore();
+  if (sim.step_count() < target) {  // the loop stopped for a signal
     say("interrupted by signal " + std::to_string(stop_signal.load()) + " at step " +
         std::to_string(sim.step_count()) + "; a checkpoint was written. Continue with: dragsim resume " +
         dir.root().string());
