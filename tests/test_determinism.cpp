@@ -65,6 +65,28 @@ std::uint64_t run_scene(const std::vector<std::string>& overrides, int threads, 
   return sim.state_digest();
 }
 
+// A seeded generator, the same on every machine: next(below) is in [0, below).
+class Lcg {
+ public:
+  explicit Lcg(std::uint64_t seed) : state_(seed) {}
+  long next(long below) {
+    state_ = state_ * 6364136223846793005ULL + 1442695040888963407ULL;
+    return static_cast<long>((state_ >> 33) % static_cast<std::uint64_t>(below));
+  }
+
+ private:
+  std::uint64_t state_;
+};
+
+// Random cuts (in blocks) for `threads` shares of `blocks` blocks; empty shares included.
+std::vector<long> random_cuts(Lcg& rng, int threads, long blocks) {
+  std::vector<long> cuts = {0};
+  for (int t = 1; t < threads; ++t) cuts.push_back(rng.next(blocks + 1));
+  cuts.push_back(blocks);
+  std::sort(cuts.begin(), cuts.end());
+  return cuts;
+}
+
 std::string hex(std::uint64_t v) {
   char buf[32];
   std::snprintf(buf, sizeof buf, "0x%016llxULL", static_cast<unsigned long long>(v));
@@ -519,11 +541,7 @@ TEST(Determinism, PendingKickRefusesVelocityReads) {
 // The bits must not depend on where they lie: here they jump to new places, empty shares
 // and a partial last block included, before every step, against one thread's run.
 TEST(Determinism, MovingThreadSharesNeverChangeTheBits) {
-  std::uint64_t lcg = 12345;
-  auto next = [&lcg](long below) {
-    lcg = lcg * 6364136223846793005ULL + 1442695040888963407ULL;
-    return static_cast<long>((lcg >> 33) % static_cast<std::uint64_t>(below));
-  };
+  Lcg rng(12345);
   for (const CiScene& scene : ci_scenes()) {
     const Scenario s = ci_scenario(scene.overrides);
     const SceneSetup setup = build_scene(s, "");
@@ -534,9 +552,7 @@ TEST(Determinism, MovingThreadSharesNeverChangeTheBits) {
     moving.list_contact_changes(true);
     std::vector<ContactChange> a, b;
     for (int k = 1; k <= 600; ++k) {
-      std::vector<long> cuts = {0, next(blocks + 1), next(blocks + 1), blocks};
-      std::sort(cuts.begin(), cuts.end());
-      moving.fix_thread_shares(cuts);
+      moving.fix_thread_shares(random_cuts(rng, 3, blocks));
       const StepEnd end = k % 10 == 0 ? StepEnd::complete : StepEnd::kick_pending;
       one.step(end);
       moving.step(end);
@@ -555,15 +571,11 @@ TEST(Determinism, MovingThreadSharesNeverChangeTheBits) {
 // A step's force pass goes chunk by chunk of bodies: pair forces (a thread alone), gather,
 // the next kicks and drift (Simulation::force_pass). Its chunks must never change the bits:
 // here chunks of one and three blocks (so many chunks per share, and pairs that span chunk
-// ends) on one, two and three threads, with the cuts jumping before every step, against one
-// thread with the default chunk (one chunk for these scenes), comparing every step's
-// contact changes and every complete step's digest.
+// ends) on one, two and three threads, in advances of 1 to 20 steps with the cuts jumping
+// before each, against one thread with the default chunk (one chunk for these scenes),
+// comparing every step's contact changes and every complete step's digest and force sums.
 TEST(Determinism, ForcePassChunksNeverChangeTheBits) {
-  std::uint64_t lcg = 777;
-  auto next = [&lcg](long below) {
-    lcg = lcg * 6364136223846793005ULL + 1442695040888963407ULL;
-    return static_cast<long>((lcg >> 33) % static_cast<std::uint64_t>(below));
-  };
+  Lcg rng(777);
   for (const CiScene& scene : ci_scenes()) {
     const Scenario s = ci_scenario(scene.overrides);
     const SceneSetup setup = build_scene(s, "");
@@ -582,15 +594,9 @@ TEST(Determinism, ForcePassChunksNeverChangeTheBits) {
         // what they run), each ending complete or with its kick pending; the cuts jump
         // before each.
         while (reference.step_count() < 1500) {
-          if (threads > 1) {
-            std::vector<long> cuts = {0};
-            for (int t = 1; t < threads; ++t) cuts.push_back(next(blocks + 1));
-            cuts.push_back(blocks);
-            std::sort(cuts.begin(), cuts.end());
-            chunked.fix_thread_shares(cuts);
-          }
-          const long steps = 1 + next(20);
-          const StepEnd end = next(3) == 0 ? StepEnd::complete : StepEnd::kick_pending;
+          if (threads > 1) chunked.fix_thread_shares(random_cuts(rng, threads, blocks));
+          const long steps = 1 + rng.next(20);
+          const StepEnd end = rng.next(3) == 0 ? StepEnd::complete : StepEnd::kick_pending;
           const long from = reference.step_count() + 1;
           reference.advance(steps, end);
           chunked.advance(steps, end);
