@@ -214,9 +214,9 @@ class Simulation {
   std::vector<double> pair_fx_, pair_fy_, pair_ft_;
   // Per-body wall springs.
   std::vector<double> wall_spring_bottom_, wall_spring_top_;
-  // Per block of 64 bodies (whole blocks per thread and per chunk of a force pass): x-forces of the walls and the plate,
-  // and the grains' momentum, so that these sums need no pass of their own and come out
-  // the same for any thread count.
+  // Per block of 64 bodies (whole blocks per thread and per chunk of a force pass): x-forces
+  // of the walls and the plate, and the grains' momentum, so that these sums need no pass
+  // of their own and come out the same for any thread count.
   std::vector<double> block_wall_fx_, block_plate_fx_, block_px_, block_py_;
   double grain_mass_ = 0.0;
   std::vector<std::uint8_t> wall_touching_;  // bits: bottom, top touching; bottom, top changed
