@@ -400,6 +400,14 @@ template <bool Friction, bool Walls>
   const std::uint32_t* offsets = contacts_.offsets.data();
   const std::uint32_t* incident = contacts_.incident.data();
   const double ly = model_.box_y;
+  // Plain pointers, loaded once: through the vectors, the loop reloaded them from memory.
+  const double* pair_fx = pair_fx_.data();
+  const double* pair_fy = pair_fy_.data();
+  const double* pair_ft = pair_ft_.data();
+  const double* radius = b.radius.data();
+  double* force_x = b.fx.data();
+  double* force_y = b.fy.data();
+  double* torque_out = b.torque.data();
 
   double block_wall = 0.0;
   for (long i = begin; i < end; ++i) {
@@ -408,11 +416,11 @@ template <bool Friction, bool Walls>
       const std::uint32_t k = incident[e] >> 1;
       // The pair's second body feels -f (Newton's third law); x + (-f) is exactly x - f.
       const double sign = kSign[incident[e] & 1u];
-      fx += sign * pair_fx_[k];
-      fy += sign * pair_fy_[k];
-      if (friction) ft_sum += pair_ft_[k];  // both bodies feel torque -R f_t
+      fx += sign * pair_fx[k];
+      fy += sign * pair_fy[k];
+      if (friction) ft_sum += pair_ft[k];  // both bodies feel torque -R f_t
     }
-    double torque = friction ? -b.radius[i] * ft_sum : 0.0;
+    double torque = friction ? -radius[i] * ft_sum : 0.0;
     if (walls) {
       const double r = b.radius[i];
       double wall_fx = 0.0;
@@ -455,9 +463,9 @@ template <bool Friction, bool Walls>
         if ((was ^ now) & 2u) changed.push_back({body, kTopWall, (now & 2u) != 0});
       }
     }
-    b.fx[i] = fx;
-    b.fy[i] = fy;
-    b.torque[i] = torque;
+    force_x[i] = fx;
+    force_y[i] = fy;
+    torque_out[i] = torque;
   }
 }
 
