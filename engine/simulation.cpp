@@ -422,7 +422,7 @@ template <bool Friction, bool Walls>
     }
     double torque = friction ? -radius[i] * ft_sum : 0.0;
     if (walls) {
-      const double r = b.radius[i];
+      const double r = radius[i];
       double wall_fx = 0.0;
       const double bottom_overlap = r - b.y[i];
       const std::uint8_t was = wall_touching_[i];
@@ -579,8 +579,7 @@ double Simulation::kick_drift(long begin, long end) {
 // Returns true when some body has moved more than half the skin since the last list
 // rebuild (max is exact in any order, so this never depends on threads).
 bool Simulation::drift_vote(Share share, double fastest) {
-  const Bodies& b = bodies_;
-  const double dt = model_.dt, lx = model_.box_x, ly = model_.box_y;
+  const double dt = model_.dt;
   const long first_grain = has_tracer_ ? 1 : 0;
   // Two grains closing by half the skin each could touch; so could the tracer closing by
   // its skin less a grain's half skin. Each thread votes for its own bodies (the tracer's
@@ -588,10 +587,6 @@ bool Simulation::drift_vote(Share share, double fastest) {
   // positions, so no thread may read them once another could be rebuilding. Every thread
   // then counts the same votes and returns the same answer.
   const double half_skin = 0.5 * contacts_.skin();
-  const double* x0 = contacts_.reference_x().data();
-  const double* y0 = contacts_.reference_y().data();
-  const std::int32_t* ix0 = contacts_.reference_image_x().data();
-  const std::int32_t* iy0 = contacts_.reference_image_y().data();
   bool moved = false;
   // The grains' displacements are looked at only when the share's drift bound could have
   // reached half the skin: the vote is the same as a look at every step, without the
@@ -608,10 +603,8 @@ bool Simulation::drift_vote(Share share, double fastest) {
     bound = std::sqrt(worst);  // the largest displacement now: the bound starts again from it
   }
   if (has_tracer_ && share.begin == 0 && share.end > 0) {
-    const double dx = (b.x[0] - x0[0]) + lx * (b.image_x[0] - ix0[0]);
-    const double dy = (b.y[0] - y0[0]) + ly * (b.image_y[0] - iy0[0]);
     const double tracer_reach = contacts_.tracer_skin() - half_skin;
-    moved = moved || dx * dx + dy * dy > tracer_reach * tracer_reach;
+    moved = moved || largest_squared_drift(0, 1) > tracer_reach * tracer_reach;
   }
   rebuild_votes_[thread_index()] = moved ? 1 : 0;
   team_barrier();
