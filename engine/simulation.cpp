@@ -352,8 +352,10 @@ bool Simulation::force_pass(AfterForces next) {
   };
   long p = first_pair_of(share.begin);
   if (!alone) {
-    pairs_below(share.end, p);
-    team_barrier();  // the gather reads pairs of other threads
+    // The pairs of the thread's pair share (its own cuts, balanced on this phase's time).
+    const Share pairs = pair_share();
+    pairs_below(pairs.end, first_pair_of(pairs.begin));
+    team_barrier(pair_shares_, body_shares_);  // the gather reads pairs of other threads
   }
   double fastest = 0.0;
   for (long a = share.begin; a < share.end; a += pass_chunk_) {
@@ -607,7 +609,7 @@ bool Simulation::drift_vote(Share share, double fastest) {
     moved = moved || largest_squared_drift(0, 1) > tracer_reach * tracer_reach;
   }
   rebuild_votes_[thread_index()] = moved ? 1 : 0;
-  team_barrier();
+  team_barrier(body_shares_, pair_shares_);
   for (std::uint8_t vote : rebuild_votes_) moved = moved || vote != 0;
   return moved;
 }
@@ -647,7 +649,7 @@ void Simulation::advance(long steps, StepEnd end) {
   {
     const int thread = omp_get_thread_num();
     if (thread == 0) team = omp_get_num_threads();
-    shares_.start(thread);
+    body_shares_.start(thread);
     const Share share = own_share();
     double fastest;
     if (plate) fastest = first_finishes_kick ? kick_drift<true, true>(share.begin, share.end)
@@ -658,7 +660,7 @@ void Simulation::advance(long steps, StepEnd end) {
     for (long s = 0;; ++s) {
       // Step s has drifted.
       if (moved) {
-        shares_.stop(thread);  // the rebuild is one thread's: not a measure of its speed
+        pair_shares_.stop(thread);  // the rebuild is one thread's: not a measure of its speed
 #pragma omp single
         {
           try {
@@ -669,7 +671,7 @@ void Simulation::advance(long steps, StepEnd end) {
             failed_at = s;
           }
         }
-        shares_.start(thread);
+        pair_shares_.start(thread);
       }
       if (failure) break;  // the same on every thread: read after the single's barrier
       const bool last = s + 1 == steps;
@@ -677,13 +679,14 @@ void Simulation::advance(long steps, StepEnd end) {
       if (in_step_lists_) changes_[static_cast<std::size_t>(thread)].end_step();
       if (last) break;
     }
-    shares_.stop(thread);
+    body_shares_.stop(thread);  // the last pass ends without a vote
   }
   const long done = failure ? failed_at : steps;
   step_ += done;
   listed_steps_ = done;
   // A bound holds for its thread's share: not after the cuts move, nor after a smaller team.
-  if (shares_.end_steps(done) || team != threads_) forget_drift_bounds();
+  pair_shares_.end_steps(done);
+  if (body_shares_.end_steps(done) || team != threads_) forget_drift_bounds();
   if (failure) {
     // The bodies have drifted but the list may be half built: no further step, and no
     // contact changes from lists that this step did not fill.
@@ -705,23 +708,34 @@ void Simulation::run(long steps) {
   complete_kick();
 }
 
-Share Simulation::own_share() const { return shares_.share(omp_get_thread_num(), omp_get_num_threads()); }
+Share Simulation::own_share() const { return body_shares_.share(omp_get_thread_num(), omp_get_num_threads()); }
+Share Simulation::pair_share() const { return pair_shares_.share(omp_get_thread_num(), omp_get_num_threads()); }
 
-void Simulation::team_barrier() {
-  const int thread = omp_get_thread_num();
-  shares_.stop(thread);
+void Simulation::team_barrier(ThreadShares& ending, ThreadShares& next) {
+  const int thread = omp_get_thread_num(), team = omp_get_num_threads();
+  ending.stop(thread);
+  if (team <= cpus_) {
+    barrier_.wait(team);
+  } else {
 #pragma omp barrier
-  shares_.start(thread);
+  }
+  next.start(thread);
 }
 
 void Simulation::set_threads(int threads) {
   threads_ = threads < 1 ? 1 : threads;
-  shares_.reset(static_cast<long>(bodies_.size()), threads_, load_balancing_);
+  cpus_ = omp_get_num_procs();
+  body_shares_.reset(static_cast<long>(bodies_.size()), threads_, load_balancing_);
+  pair_shares_.reset(static_cast<long>(bodies_.size()), threads_, load_balancing_);
   forget_drift_bounds();
 }
 
-void Simulation::fix_thread_shares(const std::vector<long>& cuts) {
-  shares_.fix(cuts);
+void Simulation::fix_thread_shares(const std::vector<long>& cuts, const std::vector<long>& pair_cuts) {
+  ThreadShares bodies = body_shares_, pairs = pair_shares_;  // both checked before either changes
+  bodies.fix(cuts);
+  pairs.fix(pair_cuts.empty() ? cuts : pair_cuts);
+  body_shares_ = std::move(bodies);
+  pair_shares_ = std::move(pairs);
   load_balancing_ = false;  // until set_load_balancing(true), set_threads() included
   forget_drift_bounds();
 }
@@ -734,7 +748,8 @@ void Simulation::set_pass_chunk(long blocks) {
 
 void Simulation::set_load_balancing(bool on) {
   load_balancing_ = on;
-  shares_.reset(static_cast<long>(bodies_.size()), threads_, load_balancing_);
+  body_shares_.reset(static_cast<long>(bodies_.size()), threads_, load_balancing_);
+  pair_shares_.reset(static_cast<long>(bodies_.size()), threads_, load_balancing_);
   forget_drift_bounds();
 }
 

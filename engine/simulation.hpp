@@ -10,6 +10,7 @@
 #include "engine/kick_drift.hpp"
 #include "engine/model.hpp"
 #include "engine/pair_forces.hpp"
+#include "engine/team_barrier.hpp"
 #include "engine/thread_shares.hpp"
 
 namespace dragsim {
@@ -100,10 +101,13 @@ class Simulation {
   // default). The bits are the same either way.
   void set_load_balancing(bool on);
   // Fixes the threads' shares at these cuts, in blocks of kSumBlock bodies (cuts.front() 0,
-  // cuts.back() the block count, one more cut than threads): tests use it to show that the
-  // bits do not depend on the split. Balancing is off until set_load_balancing(true).
-  void fix_thread_shares(const std::vector<long>& cuts);
-  const std::vector<long>& thread_share_cuts() const { return shares_.cuts(); }
+  // cuts.back() the block count, one more cut than threads): `cuts` for the bodies' phase
+  // of a step, `pair_cuts` (the same if empty) for its pair forces, by first body. Tests
+  // use it to show that the bits do not depend on the split. Balancing is off until
+  // set_load_balancing(true).
+  void fix_thread_shares(const std::vector<long>& cuts, const std::vector<long>& pair_cuts = {});
+  const std::vector<long>& thread_share_cuts() const { return body_shares_.cuts(); }
+  const std::vector<long>& pair_share_cuts() const { return pair_shares_.cuts(); }
   // Bodies per chunk of a step's force pass (advance()), in blocks of kSumBlock. The bits
   // are the same for any size: tests cut the pass into many pieces with small chunks.
   void set_pass_chunk(long blocks);
@@ -195,15 +199,28 @@ class Simulation {
   // calls it (a barrier) and gets the same answer.
   bool drift_vote(Share share, double fastest);
   void require_complete(const char* what) const;
-  Share own_share() const;  // the calling thread's bodies
-  void team_barrier();      // a barrier, left out of the thread's busy time
+  Share own_share() const;   // the calling thread's bodies (body_shares_)
+  Share pair_share() const;  // the bodies whose pairs it computes (pair_shares_)
+  // A barrier, left out of the thread's busy time: it ends the `ending` phase's clock and
+  // starts the `next` one's.
+  void team_barrier(ThreadShares& ending, ThreadShares& next);
   void forget_drift_bounds();  // the shares changed: each thread looks at its bodies again
 
   Model model_;
   Bodies bodies_;
   bool has_tracer_;
   int threads_;
-  ThreadShares shares_;
+  // The threads' shares of a step's two phases, each balanced on its own busy time: the
+  // pair forces (by first body: a thread's pairs are a run of the list) and the bodies'
+  // gather, kicks and drift. Balanced as one, each barrier waited for the thread that was
+  // slower in its phase (the one with the tracer's and the periodic seam's pairs in the
+  // first, the other in the second): about 2 us of each 40 us phase at 15k grains.
+  ThreadShares body_shares_, pair_shares_;
+  // The barriers inside a step: TeamBarrier when the team has a CPU per thread (cpus_, the
+  // CPUs this process may run on), OpenMP's when it has not (a spinning thread would hold a
+  // CPU that the thread it waits for needs).
+  TeamBarrier barrier_;
+  int cpus_ = 1;
   bool load_balancing_ = true;
   long pass_chunk_ = kDefaultPassChunkBlocks * kSumBlock;
   PairKernel kernel_ = resolve_pair_kernel(PairKernel::automatic);

@@ -539,7 +539,8 @@ TEST(Determinism, PendingKickRefusesVelocityReads) {
 
 // Load balancing moves the threads' cuts while a run goes on (engine/thread_shares.hpp).
 // The bits must not depend on where they lie: here they jump to new places, empty shares
-// and a partial last block included, before every step, against one thread's run.
+// and a partial last block included, before every step, against one thread's run; the
+// pair forces' cuts every other step the same as the bodies', else apart from them.
 TEST(Determinism, MovingThreadSharesNeverChangeTheBits) {
   Lcg rng(12345);
   for (const CiScene& scene : ci_scenes()) {
@@ -552,7 +553,9 @@ TEST(Determinism, MovingThreadSharesNeverChangeTheBits) {
     moving.list_contact_changes(true);
     std::vector<ContactChange> a, b;
     for (int k = 1; k <= 600; ++k) {
-      moving.fix_thread_shares(random_cuts(rng, 3, blocks));
+      // The pair forces' cuts apart from the bodies' (each phase is balanced on its own).
+      const std::vector<long> cuts = random_cuts(rng, 3, blocks);
+      moving.fix_thread_shares(cuts, k % 2 == 0 ? cuts : random_cuts(rng, 3, blocks));
       const StepEnd end = k % 10 == 0 ? StepEnd::complete : StepEnd::kick_pending;
       one.step(end);
       moving.step(end);
@@ -571,9 +574,10 @@ TEST(Determinism, MovingThreadSharesNeverChangeTheBits) {
 // A step's force pass goes chunk by chunk of bodies: pair forces (a thread alone), gather,
 // the next kicks and drift (Simulation::force_pass). Its chunks must never change the bits:
 // here chunks of one and three blocks (so many chunks per share, and pairs that span chunk
-// ends) on one, two and three threads, in advances of 1 to 20 steps with the cuts jumping
-// before each, against one thread with the default chunk (one chunk for these scenes),
-// comparing every step's contact changes and every complete step's digest and force sums.
+// ends) on one, two and three threads, in advances of 1 to 20 steps with the cuts (the
+// bodies' and, apart, the pair forces') jumping before each, against one thread with the
+// default chunk (one chunk for these scenes), comparing every step's contact changes and
+// every complete step's digest and force sums.
 TEST(Determinism, ForcePassChunksNeverChangeTheBits) {
   Lcg rng(777);
   for (const CiScene& scene : ci_scenes()) {
@@ -594,7 +598,7 @@ TEST(Determinism, ForcePassChunksNeverChangeTheBits) {
         // what they run), each ending complete or with its kick pending; the cuts jump
         // before each.
         while (reference.step_count() < 1500) {
-          if (threads > 1) chunked.fix_thread_shares(random_cuts(rng, threads, blocks));
+          if (threads > 1) chunked.fix_thread_shares(random_cuts(rng, threads, blocks), random_cuts(rng, threads, blocks));
           const long steps = 1 + rng.next(20);
           const StepEnd end = rng.next(3) == 0 ? StepEnd::complete : StepEnd::kick_pending;
           const long from = reference.step_count() + 1;

@@ -1,0 +1,59 @@
+// The engine's barrier inside a step (engine/team_barrier.hpp): no thread passes it before
+// every thread of the team has arrived, what each wrote before it is what the others read
+// after it, and threads that wait long enough to sleep are woken.
+#include <gtest/gtest.h>
+#include <omp.h>
+
+#include <chrono>
+#include <thread>
+#include <vector>
+
+#include "engine/team_barrier.hpp"
+
+using namespace dragsim;
+
+namespace {
+// `rounds` rounds: each thread writes the round into its slot (plain memory, ordered only by
+// the barrier), passes the barrier, checks every slot, and passes it again before the next
+// round's writes. Returns the number of wrong slots seen; `late_thread` (if >= 0) arrives
+// `late` after the others in every `late_every`th round, so that they go to sleep.
+long wrong_reads(int team, long rounds, int late_thread = -1, long late_every = 1,
+                 std::chrono::microseconds late = std::chrono::microseconds(0)) {
+  TeamBarrier barrier;
+  std::vector<long> slot(static_cast<std::size_t>(team) * 16, -1);  // 16 longs apart: one line each
+  long wrong = 0;
+#pragma omp parallel num_threads(team) reduction(+ : wrong)
+  {
+    const int t = omp_get_thread_num();
+    const int got = omp_get_num_threads();
+    for (long r = 0; r < rounds; ++r) {
+      if (t == late_thread && r % late_every == 0) std::this_thread::sleep_for(late);
+      slot[static_cast<std::size_t>(t) * 16] = r;
+      barrier.wait(got);
+      for (int u = 0; u < got; ++u) wrong += slot[static_cast<std::size_t>(u) * 16] != r;
+      barrier.wait(got);
+    }
+  }
+  return wrong;
+}
+}  // namespace
+
+TEST(TeamBarrier, NoThreadPassesBeforeAllHaveWritten) {
+  // 2 threads: the engine's case on this machine (a CPU each); 3 and 4: more threads than
+  // CPUs here, where the waiters outlast their spins and sleep. A barrier that let one
+  // thread through early would show a slot of the round before.
+  EXPECT_EQ(wrong_reads(2, 100000), 0);
+  EXPECT_EQ(wrong_reads(3, 400), 0);
+  EXPECT_EQ(wrong_reads(4, 400), 0);
+}
+
+TEST(TeamBarrier, SleepingThreadsAreWoken) {
+  // One thread 2 ms late in every fourth round: the others have spun out and sleep on the
+  // generation; the last arrival must wake them (a missed wake-up hangs this test).
+  const auto start = std::chrono::steady_clock::now();
+  EXPECT_EQ(wrong_reads(2, 200, 1, 4, std::chrono::microseconds(2000)), 0);
+  EXPECT_EQ(wrong_reads(3, 200, 0, 4, std::chrono::microseconds(2000)), 0);
+  // 100 late rounds of 2 ms; far less than a second each round would take if a sleeper
+  // waited for something else (a timer or another arrival) to wake it.
+  EXPECT_LT(std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count(), 20.0);
+}
