@@ -334,9 +334,10 @@ constexpr double kSign[2] = {1.0, -1.0};
 // above it (done in its chunk or before), and a chunk's pairs read only bodies not below
 // their first (not yet kicked or drifted). In a team, other threads' pairs read bodies of
 // this share (its first and last bodies, and any near the tracer, through the tracer's
-// pairs and the periodic seam): all pair forces come first, then a barrier (chunked pairs
-// for teams measured no faster: tests/bench/profile.md). Every thread of the team calls it
-// (it holds barriers); returns the rebuild vote when `next` is the kick-drift.
+// pairs and the periodic seam): the pair forces of its pair share come first, then a
+// barrier (chunked pairs for teams measured no faster, twice: tests/bench/profile.md).
+// Every thread of the team calls it (it holds barriers); returns the rebuild vote after a
+// kick-drift.
 bool Simulation::force_pass(AfterForces next) {
   const Share share = own_share();
   const bool alone = omp_get_num_threads() == 1;
@@ -373,10 +374,17 @@ bool Simulation::force_pass(AfterForces next) {
       case AfterForces::half_kick:
         if (plate) half_kick<true>(a, b); else half_kick<false>(a, b);
         break;
+      case AfterForces::sampled_kick_drift:
+        // The same operations as the kick-drift's (kick_body twice, then the drift), with
+        // the step's state seen in between: the same bits.
+        if (plate) half_kick<true>(a, b); else half_kick<false>(a, b);
+        if (a == 0 && b > 0) tracer_at_sample_ = tracer_part();
+        fastest = std::max(fastest, plate ? kick_drift<true, false>(a, b) : kick_drift<false, false>(a, b));
+        break;
       case AfterForces::nothing: break;
     }
   }
-  return next == AfterForces::kick_drift && drift_vote(share, fastest);
+  return (next == AfterForces::kick_drift || next == AfterForces::sampled_kick_drift) && drift_vote(share, fastest);
 }
 
 // The constant forces of bodies [begin, end), in the order they were added, after their
@@ -625,12 +633,18 @@ void Simulation::forget_drift_bounds() {
 // chunk of bodies, goes on at once to the second half-kick and the next step's first
 // half-kick and drift. A team's step has two barriers (after the pair forces, and after
 // the rebuild vote), and a list rebuild one more.
-void Simulation::advance(long steps, StepEnd end) {
+void Simulation::advance(long steps, StepEnd end) { advance(steps, end, 0); }
+
+void Simulation::advance(long steps, StepEnd end, long sample_every) {
   // The phases' barriers and shares bind to the innermost team: inside a caller's parallel
   // region they would bind to the caller's.
   if (omp_in_parallel()) throw std::logic_error("Simulation::advance called inside a parallel region");
   if (failed_step_) throw std::logic_error("this engine's last step failed part-way; restore a snapshot instead");
+  samples_.clear();
   if (steps <= 0) return;
+  if (sample_every < 0) throw std::invalid_argument("advance: sample_every must be 0 (none) or positive");
+  if (sample_every > 0 && (step_ + steps) % sample_every == 0 && end != StepEnd::complete)
+    throw std::logic_error("advance: a sample step that ends an advance must end it complete (StepEnd::complete)");
   pair_forces_known_ = true;
   const bool plate = model_.has_plate_friction();
   const bool first_finishes_kick = kick_pending_, complete = end == StepEnd::complete;
@@ -675,7 +689,14 @@ void Simulation::advance(long steps, StepEnd end) {
       }
       if (failure) break;  // the same on every thread: read after the single's barrier
       const bool last = s + 1 == steps;
-      moved = force_pass(!last ? AfterForces::kick_drift : complete ? AfterForces::half_kick : AfterForces::nothing);
+      const long now = step_ + s + 1;
+      const bool sampled = !last && sample_every > 0 && now % sample_every == 0;
+      moved = force_pass(last      ? (complete ? AfterForces::half_kick : AfterForces::nothing)
+                         : sampled ? AfterForces::sampled_kick_drift
+                                   : AfterForces::kick_drift);
+      // After the pass's vote (a barrier): every block's sums are in, and none changes
+      // before the next step's gather, behind this thread's next barrier.
+      if (sampled && thread == 0) record_sample(now);
       if (in_step_lists_) changes_[static_cast<std::size_t>(thread)].end_step();
       if (last) break;
     }
@@ -696,6 +717,7 @@ void Simulation::advance(long steps, StepEnd end) {
     std::rethrow_exception(failure);
   }
   kick_pending_ = !complete;
+  if (sample_every > 0 && step_ % sample_every == 0) samples_.push_back(sample());
 }
 
 void Simulation::run(long steps) {
@@ -890,6 +912,10 @@ void Simulation::wall_contacts(std::vector<WallContact>& out) const {
 
 ForceBalance Simulation::force_balance() const {
   require_complete("force_balance");  // the plate's force comes from the second half-kick
+  return summed_force_balance();
+}
+
+ForceBalance Simulation::summed_force_balance() const {
   ForceBalance f;
   f.tracer_contact_x = tracer_contact_x_;
   f.tracer_contact_y = tracer_contact_y_;
@@ -900,6 +926,46 @@ ForceBalance Simulation::force_balance() const {
 
 void Simulation::grain_mean_velocity(double& vx, double& vy) const {
   require_complete("grain_mean_velocity");
+  summed_grain_velocity(vx, vy);
+}
+
+StepSample Simulation::sample() const {
+  require_complete("sample");
+  StepSample out = tracer_part();
+  finish_sample(out, step_);
+  return out;
+}
+
+StepSample Simulation::tracer_part() const {
+  StepSample out;
+  if (has_tracer_) {
+    const Bodies& b = bodies_;
+    out.x = b.x[0] + model_.box_x * b.image_x[0];
+    out.y = b.y[0];
+    out.vx = b.vx[0];
+    out.vy = b.vy[0];
+    out.omega = b.omega[0];
+  } else {
+    out.x = out.y = out.vx = out.vy = out.omega = std::numeric_limits<double>::quiet_NaN();
+  }
+  return out;
+}
+
+void Simulation::finish_sample(StepSample& out, long step) const {
+  out.step = step;
+  out.time = step * model_.dt;  // as time()
+  out.forces = summed_force_balance();
+  summed_grain_velocity(out.grains_vx, out.grains_vy);
+}
+
+// The tracer's part was kept inside the pass, between the step's kicks (force_pass).
+void Simulation::record_sample(long step) {
+  StepSample out = tracer_at_sample_;
+  finish_sample(out, step);
+  samples_.push_back(out);
+}
+
+void Simulation::summed_grain_velocity(double& vx, double& vy) const {
   double px = 0.0, py = 0.0;
   for (double p : block_px_) px += p;
   for (double p : block_py_) py += p;

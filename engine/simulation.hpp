@@ -22,6 +22,18 @@ struct ForceBalance {
   double plate_x = 0.0;   // plate friction on all bodies, along x (last half-kick)
 };
 
+// What a sample of a run reads at the end of a step (the tracer's line of tracer.csv): the
+// tracer's state (NaN without one), the forces on it and on the bed, and the grains'
+// centre-of-mass velocity.
+struct StepSample {
+  long step = 0;
+  double time = 0.0;
+  double x = 0.0, y = 0.0;  // x unwrapped: x + box_x * image_x
+  double vx = 0.0, vy = 0.0, omega = 0.0;
+  ForceBalance forces;
+  double grains_vx = 0.0, grains_vy = 0.0;
+};
+
 // Everything a step reads, for checkpoints and exact restarts. Springs are listed by
 // (first, second) id pair, non-zero ones only, in canonical order.
 struct TangentialSpring {
@@ -87,6 +99,16 @@ class Simulation {
   // says. The same bits as `steps` calls of step(). The threads' shares move only between
   // calls (engine/thread_shares.hpp).
   void advance(long steps, StepEnd end = StepEnd::complete);
+  // The same, and a StepSample of each step of them that is a multiple of `sample_every`
+  // (samples()), taken inside the step's pass over the bodies: so a run that samples every
+  // 10 steps need not end an advance (and a pass) there. The same values as sample() after
+  // an advance that ends at that step, bit for bit. A sample step that ends the advance
+  // must end it complete.
+  void advance(long steps, StepEnd end, long sample_every);
+  // The samples of the last advance(), in step order.
+  const std::vector<StepSample>& samples() const { return samples_; }
+  // The sample of the state now (a complete step).
+  StepSample sample() const;
   // `steps` steps, and the engine complete at the end.
   void run(long steps);
   // Does the second half-kick a kick_pending step left (nothing if none is pending).
@@ -181,7 +203,9 @@ class Simulation {
   void sum_grain_momentum();
 
   // What a force pass does for each body after its forces (advance()).
-  enum class AfterForces { nothing, half_kick, kick_drift };
+  // sampled_kick_drift: the second half-kick with its sums (half_kick), the tracer's state
+  // kept for a sample, then the next first half-kick and drift.
+  enum class AfterForces { nothing, half_kick, kick_drift, sampled_kick_drift };
   // The forces of the calling thread's share and then `next`, chunk by chunk; called by
   // every thread of the team (it holds barriers). Returns the rebuild vote after a drift.
   bool force_pass(AfterForces next);
@@ -262,6 +286,16 @@ class Simulation {
   };
   std::vector<DriftBound> drift_bounds_;
   double tracer_contact_x_ = 0.0, tracer_contact_y_ = 0.0;
+  // The tracer's state at the last sample step inside an advance (kept by the thread whose
+  // share holds body 0, between the step's kicks), and the advance's samples so far.
+  StepSample tracer_at_sample_;
+  std::vector<StepSample> samples_;
+  // The sums of a sample from the per-block arrays, in block order (no completeness check).
+  ForceBalance summed_force_balance() const;
+  void summed_grain_velocity(double& vx, double& vy) const;
+  StepSample tracer_part() const;  // the tracer's fields of a sample, from the bodies as they are
+  void finish_sample(StepSample& out, long step) const;  // the step, time and sums
+  void record_sample(long step);  // from tracer_at_sample_ and the block sums, after a pass
   bool pair_forces_known_ = true;  // false from restore() to the first step (wall_contacts)
 };
 

@@ -1,14 +1,15 @@
 // The threads' shares of the bodies, and how they follow the threads' speeds.
 //
 // Thread t owns the bodies of blocks [cut[t], cut[t + 1]), blocks of kSumBlock bodies, in
-// every phase of a step, so that its bodies, their pairs and their buffers stay in its
-// core's cache. The bits never depend on where the cuts lie: every per-body and per-pair
-// operation is computed alone, and the sums are taken per block and added in block order.
-// So the cuts may move. With balancing on, each thread's busy time (its time in the
-// phases, barrier waits left out) is summed over a window of steps, and the cuts move half
-// way towards shares that would have made the busy times equal. Equal shares make every
-// barrier wait for the slowest core, and on a virtual machine one vCPU can run 1.5 times
-// slower than the other for minutes at a time.
+// one phase of a step (the engine keeps one ThreadShares for its pair forces, by first
+// body, and one for its bodies' gather, kicks and drift), so that its bodies, their pairs
+// and their buffers stay in its core's cache. The bits never depend on where the cuts lie:
+// every per-body and per-pair operation is computed alone, and the sums are taken per block
+// and added in block order. So the cuts may move. With balancing on, each thread's busy
+// time (its time in the phase, barrier waits left out) is summed over a window of steps,
+// and the cuts move half way towards shares that would have made the busy times equal.
+// Equal shares make every barrier wait for the slowest core, and on a virtual machine one
+// vCPU can run 1.5 times slower than the other for minutes at a time.
 #pragma once
 #include <chrono>
 #include <vector>

@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <cstring>
 #include <cmath>
 #include <cstdio>
 #include <map>
@@ -628,6 +629,70 @@ TEST(Determinism, ForcePassChunksNeverChangeTheBits) {
   const SceneSetup setup = build_scene(ci_scenario(), "");
   Simulation sim(ci_scenario().model(), setup.bodies, setup.has_tracer, 1);
   EXPECT_THROW(sim.set_pass_chunk(0), std::invalid_argument);
+}
+
+namespace {
+std::uint64_t bits(double v) {
+  std::uint64_t u;
+  std::memcpy(&u, &v, sizeof u);
+  return u;
+}
+
+// Two samples field by field, bit for bit (NaN equals the same NaN).
+::testing::AssertionResult same_sample(const StepSample& a, const StepSample& b) {
+  const double fa[] = {a.time, a.x, a.y, a.vx, a.vy, a.omega, a.forces.tracer_contact_x, a.forces.tracer_contact_y,
+                       a.forces.wall_x, a.forces.plate_x, a.grains_vx, a.grains_vy};
+  const double fb[] = {b.time, b.x, b.y, b.vx, b.vy, b.omega, b.forces.tracer_contact_x, b.forces.tracer_contact_y,
+                       b.forces.wall_x, b.forces.plate_x, b.grains_vx, b.grains_vy};
+  if (a.step != b.step) return ::testing::AssertionFailure() << "step " << a.step << " against " << b.step;
+  for (std::size_t k = 0; k < std::size(fa); ++k)
+    if (bits(fa[k]) != bits(fb[k]))
+      return ::testing::AssertionFailure() << "step " << a.step << ", field " << k << ": " << fa[k] << " against " << fb[k];
+  return ::testing::AssertionSuccess();
+}
+}  // namespace
+
+// A run's samples (the lines of tracer.csv) are taken inside the step's pass when the step
+// does not end an advance (Simulation::advance with sample_every). They must be the very
+// values that sample() reads after an advance ending complete at that step: here against
+// such a run, every 10 steps, on one to three threads with the cuts (both phases') jumping,
+// in chunks of one block, with advances of 1 to 60 steps that end anywhere.
+TEST(Determinism, SamplesInsideAnAdvanceAreTheSamplesAtItsEnd) {
+  Lcg rng(4242);
+  constexpr long every = 10, steps = 600;
+  for (const CiScene& scene : ci_scenes()) {
+    const Scenario s = ci_scenario(scene.overrides);
+    const SceneSetup setup = build_scene(s, "");
+    const long blocks = sum_blocks(static_cast<long>(setup.bodies.size()));
+    std::vector<StepSample> expected;
+    Simulation stops(s.model(), setup.bodies, setup.has_tracer, 1);
+    while (stops.step_count() < steps) {
+      stops.advance(every, StepEnd::complete);
+      expected.push_back(stops.sample());
+    }
+    for (const int threads : {1, 2, 3}) {
+      Simulation sim(s.model(), setup.bodies, setup.has_tracer, threads);
+      sim.set_pass_chunk(1);
+      std::vector<StepSample> got;
+      while (sim.step_count() < steps) {
+        if (threads > 1) sim.fix_thread_shares(random_cuts(rng, threads, blocks), random_cuts(rng, threads, blocks));
+        const long n = std::min(steps - sim.step_count(), 1 + rng.next(60));
+        const bool at_sample = (sim.step_count() + n) % every == 0;
+        sim.advance(n, at_sample || rng.next(2) == 0 ? StepEnd::complete : StepEnd::kick_pending, every);
+        got.insert(got.end(), sim.samples().begin(), sim.samples().end());
+      }
+      ASSERT_EQ(got.size(), expected.size()) << scene.name << ", threads " << threads;
+      for (std::size_t k = 0; k < got.size(); ++k)
+        ASSERT_TRUE(same_sample(got[k], expected[k])) << scene.name << ", threads " << threads;
+      EXPECT_EQ(sim.state_digest(), stops.state_digest()) << scene.name << ", threads " << threads;
+    }
+  }
+  const SceneSetup setup = build_scene(ci_scenario(), "");
+  Simulation sim(ci_scenario().model(), setup.bodies, setup.has_tracer, 1);
+  // A sample step at the end of an advance is read from the state: it must be complete.
+  EXPECT_THROW(sim.advance(10, StepEnd::kick_pending, 5), std::logic_error);
+  EXPECT_THROW(sim.advance(3, StepEnd::complete, -1), std::invalid_argument);
+  EXPECT_EQ(sim.step_count(), 0);
 }
 
 // The list is rebuilt exactly at the steps where a grain has moved more than half the

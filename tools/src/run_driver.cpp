@@ -133,15 +133,9 @@ class Progress {
   int last_decile_ = 0;
 };
 
-TracerRow sample(const Simulation& sim) {
-  const Bodies& b = sim.bodies();
-  const ForceBalance f = sim.force_balance();
-  double gvx = 0.0, gvy = 0.0;
-  sim.grain_mean_velocity(gvx, gvy);
-  const bool t = sim.has_tracer();
-  return {sim.step_count(), sim.time(), t ? b.x[0] + sim.model().box_x * b.image_x[0] : NAN, t ? b.y[0] : NAN,
-          t ? b.vx[0] : NAN, t ? b.vy[0] : NAN, f.tracer_contact_x, f.tracer_contact_y, t ? b.omega[0] : NAN,
-          gvx, f.wall_x, f.plate_x};
+TracerRow tracer_row(const StepSample& s) {
+  return {s.step, s.time, s.x, s.y, s.vx, s.vy, s.forces.tracer_contact_x, s.forces.tracer_contact_y, s.omega,
+          s.grains_vx, s.forces.wall_x, s.forces.plate_x};
 }
 
 // Encoded contact events the stream buffers before it writes a frame between checkpoints.
@@ -182,18 +176,25 @@ class Outputs {
     return step % sample_every_ == 0 || (events_ && step % digest_every_ == 0) || step % checkpoint_every_ == 0;
   }
 
-  // Whether observe() after this step reads anything but contact changes: the steps a run
-  // of steps must stop at. Force chains need the step's forces, not its velocities.
-  bool observes_at(long step) const {
-    return reads_state_at(step) || (events_ && chain_every_ > 0 && step % chain_every_ == 0);
+  // The steps an advance must end at: digests, checkpoints and force chains (which need
+  // the step's forces, not its velocities). Samples are taken inside an advance.
+  bool stops_at(long step) const {
+    return (events_ && step % digest_every_ == 0) || step % checkpoint_every_ == 0 ||
+           (events_ && chain_every_ > 0 && step % chain_every_ == 0);
   }
+  long sample_every() const { return sample_every_; }
 
   // The contact events of each step of the last advance(), from its first (or, at the
-  // start of a fresh run, every contact there is). Written before the stability check, so a
-  // run that blows up keeps the events of the steps before it.
-  void observe_contacts(bool start, long first_step = 0) {
-    if (!events_) return;
+  // start of a fresh run, every contact there is), each step's sample (taken inside the
+  // advance) after its events, but the last step's: observe() writes that one. Written
+  // before the stability check, so a run that blows up keeps the steps before it.
+  void observe_steps(bool start, long first_step = 0) {
     const long step = sim_.step_count();
+    if (!events_) {
+      for (const StepSample& s : sim_.samples())
+        if (s.step != step) write_sample(tracer_row(s));
+      return;
+    }
     auto add = [&](long at, bool split) {
       for (const ContactChange& c : changes_) {
         if (c.begin)
@@ -213,11 +214,23 @@ class Outputs {
       std::vector<ContactChange>().swap(changes_);  // 12 B per contact, not needed again
       return;
     }
+    const std::vector<StepSample>& samples = sim_.samples();
+    std::size_t next_sample = 0;
     for (long at = first_step; at <= step; ++at) {
       sim_.contact_changes(at, changes_);
       add(at, false);
       if (events_->buffered_bytes() >= kEventFrameBytes) write_event_frame();
+      if (at != step && next_sample < samples.size() && samples[next_sample].step == at)
+        write_sample(tracer_row(samples[next_sample++]));
     }
+  }
+
+  // A line of tracer.csv, and its event.
+  void write_sample(const TracerRow& row) {
+    tracer_.append(row);
+    if (events_)
+      events_->add(TracerSampleEvent{row.step, row.time, row.x, row.y, row.vx, row.vy, row.fx_contact, row.fy_contact,
+                                     row.omega});
   }
 
   // After observe_contacts(): samples, digests, chains and checkpoints at the last step.
@@ -226,14 +239,7 @@ class Outputs {
     // A restored start has no force evaluation of its own (wall and plate forces, chains):
     // its first sample and frame come with its first step.
     const bool stepped = !(start && restored_start_);
-    if (stepped && (step % sample_every_ == 0 || start)) {
-      const TracerRow row = sample(sim_);
-      tracer_.append(row);
-      last_row_ = row;
-      if (events_)
-        events_->add(TracerSampleEvent{step, row.time, row.x, row.y, row.vx, row.vy, row.fx_contact,
-                                       row.fy_contact, row.omega});
-    }
+    if (stepped && (step % sample_every_ == 0 || start)) write_sample(tracer_row(sim_.sample()));
     if (events_ && (step % digest_every_ == 0 || start)) events_->add(DigestEvent{step, sim_.state_digest()});
     if (events_ && stepped && chain_every_ > 0 && step % chain_every_ == 0) {
       sim_.force_chain(chain_);
@@ -296,7 +302,6 @@ class Outputs {
     }
   }
 
-  const TracerRow& last_row() const { return last_row_; }
   long last_checkpoint() const { return last_checkpoint_; }
   double compression_ratio() const { return compression_ratio_; }
   void finish() {
@@ -314,7 +319,6 @@ class Outputs {
   std::string scenario_text_, fingerprint_;
   std::vector<ContactChange> changes_;
   std::vector<ChainContact> chain_;
-  TracerRow last_row_{};
   long last_checkpoint_ = -1;
   double compression_ratio_ = NAN;
   bool restored_start_;
@@ -368,7 +372,7 @@ int drive_run_logged(Simulation& sim, const Scenario& scenario, const RunDirecto
   const double contact_time = contact_duration(model.normal_stiffness, model.normal_damping, 0.5 * small_mass);
   Outputs outputs(sim, scenario, dir, record, options);
   if (options.fresh) {
-    outputs.observe_contacts(true);
+    outputs.observe_steps(true);
     outputs.observe(true);
   }
 
@@ -384,19 +388,30 @@ int drive_run_logged(Simulation& sim, const Scenario& scenario, const RunDirecto
   auto checks_stability = [&](long step) {
     return step % stability_every == 0 || step % checkpoint_every == 0 || step == target;
   };
+  auto add_to_progress = [&](const StepSample& s) {
+    window_v += -s.vx;
+    window_f += s.forces.tracer_contact_x;
+    if (++window_n >= 50) {
+      progress.update(s.step, window_v / window_n, window_f / window_n);
+      window_v = window_f = 0.0;
+      window_n = 0;
+    }
+  };
   while (sim.step_count() < target && !stop_signal) {
-    // The steps up to the next one that something but contact changes is read at run in
-    // one advance() (one start of the thread team), each leaving its second half-kick to
-    // the next step's pass over the bodies (the same bits, one pass less); the last one
-    // completes its kick only if something reads velocities after it.
+    // The steps up to the next one that something but contact changes and samples is read
+    // at run in one advance() (one start of the thread team), each leaving its second
+    // half-kick to the next step's pass over the bodies (the same bits, one pass less), and
+    // the samples taken inside it; the last one completes its kick only if something reads
+    // velocities after it.
     const long first_step = sim.step_count() + 1;
     long last_step = first_step;
-    while (last_step < target && !checks_stability(last_step) && !outputs.observes_at(last_step)) ++last_step;
-    sim.advance(last_step - first_step + 1, checks_stability(last_step) || outputs.reads_state_at(last_step)
-                                                ? StepEnd::complete
-                                                : StepEnd::kick_pending);
+    while (last_step < target && !checks_stability(last_step) && !outputs.stops_at(last_step)) ++last_step;
+    sim.advance(last_step - first_step + 1,
+                checks_stability(last_step) || outputs.reads_state_at(last_step) ? StepEnd::complete
+                                                                                : StepEnd::kick_pending,
+                sample_every);
     const long step = sim.step_count();
-    outputs.observe_contacts(false, first_step);
+    outputs.observe_steps(false, first_step);
     // Checked before anything else is written, so a blown-up state never becomes a checkpoint.
     if (checks_stability(step)) {
       const std::string problem = stability_problem(sim, small_diameter, contact_time);
@@ -405,15 +420,7 @@ int drive_run_logged(Simulation& sim, const Scenario& scenario, const RunDirecto
                          std::to_string(outputs.last_checkpoint()) + ") is kept");
     }
     outputs.observe(false);
-    if (step % sample_every == 0) {
-      window_v += -outputs.last_row().vx;
-      window_f += outputs.last_row().fx_contact;
-      if (++window_n >= 50) {
-        progress.update(step, window_v / window_n, window_f / window_n);
-        window_v = window_f = 0.0;
-        window_n = 0;
-      }
-    }
+    for (const StepSample& s : sim.samples()) add_to_progress(s);  // the last step's too
   }
   sim.complete_kick();  // a signal may have stopped the loop after a kick_pending step
   const double loop_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - loop_start).count();
