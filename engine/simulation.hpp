@@ -265,8 +265,9 @@ class Simulation {
   std::vector<KickFactors> kick_factors_;
   std::vector<std::uint32_t> kick_class_;
   std::vector<ExternalForce> external_;
-  // Per thread: the contacts of its share that changed in the steps of the last advance(),
-  // pairs and walls, and where each step's end (the counts after it). One line each at least.
+  // Per thread: the contacts that changed in the steps of the last advance(), pairs (of its
+  // pair share) and walls (of its body share), and where each step's end (the counts after
+  // it). One line each at least.
   struct alignas(64) ChangeList {
     std::vector<ContactChange> pairs, walls;
     std::vector<std::size_t> pair_ends, wall_ends;

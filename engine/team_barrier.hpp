@@ -26,7 +26,11 @@ class TeamBarrier {
     if (arrived_.fetch_add(1, std::memory_order_acq_rel) + 1 == static_cast<unsigned>(team)) {
       // No thread touches the count again before it sees the new generation.
       arrived_.store(0, std::memory_order_relaxed);
-      generation_.store(generation + 1, std::memory_order_release);
+      // seq_cst, not release: notify_all first loads a count of sleepers, and a release
+      // store may still sit in this core's store buffer when that load runs (x86 lets a
+      // later load pass an earlier store), so a thread that went to sleep on the old
+      // generation in between would never be woken.
+      generation_.store(generation + 1, std::memory_order_seq_cst);
       generation_.notify_all();  // a system call only if a thread sleeps on it
       return;
     }

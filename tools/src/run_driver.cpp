@@ -182,7 +182,6 @@ class Outputs {
     return (events_ && step % digest_every_ == 0) || step % checkpoint_every_ == 0 ||
            (events_ && chain_every_ > 0 && step % chain_every_ == 0);
   }
-  long sample_every() const { return sample_every_; }
 
   // The contact events of each step of the last advance(), from its first (or, at the
   // start of a fresh run, every contact there is), each step's sample (taken inside the
@@ -225,6 +224,13 @@ class Outputs {
     }
   }
 
+  // The samples of an advance that failed part-way: tracer.csv only, since the event stream
+  // gets no contact changes of its steps.
+  void write_failed_advance_samples() {
+    for (const StepSample& s : sim_.samples()) tracer_.append(tracer_row(s));
+    tracer_.sync();
+  }
+
   // A line of tracer.csv, and its event.
   void write_sample(const TracerRow& row) {
     tracer_.append(row);
@@ -233,7 +239,7 @@ class Outputs {
                                      row.omega});
   }
 
-  // After observe_contacts(): samples, digests, chains and checkpoints at the last step.
+  // After observe_steps(): samples, digests, chains and checkpoints at the last step.
   void observe(bool start) {
     const long step = sim_.step_count();
     // A restored start has no force evaluation of its own (wall and plate forces, chains):
@@ -380,7 +386,7 @@ int drive_run_logged(Simulation& sim, const Scenario& scenario, const RunDirecto
   const long first = sim.step_count();
   Progress progress(first, target, !options.quiet);
   const long sample_every = scenario.integer("output.sample_every");
-  const long stability_every = 100;  // O(N + pairs) once in 100 steps: well under 1%
+  const long stability_every = 100;  // O(N + pairs) once in 100 steps: about 0.5% (0.1 ms at 15k, 6 ms at 971k)
   const long checkpoint_every = scenario.integer("output.checkpoint_every");
   double window_v = 0.0, window_f = 0.0;
   long window_n = 0;
@@ -406,10 +412,18 @@ int drive_run_logged(Simulation& sim, const Scenario& scenario, const RunDirecto
     const long first_step = sim.step_count() + 1;
     long last_step = first_step;
     while (last_step < target && !checks_stability(last_step) && !outputs.stops_at(last_step)) ++last_step;
-    sim.advance(last_step - first_step + 1,
-                checks_stability(last_step) || outputs.reads_state_at(last_step) ? StepEnd::complete
-                                                                                : StepEnd::kick_pending,
-                sample_every);
+    try {
+      sim.advance(last_step - first_step + 1,
+                  checks_stability(last_step) || outputs.reads_state_at(last_step) ? StepEnd::complete
+                                                                                  : StepEnd::kick_pending,
+                  sample_every);
+    } catch (...) {
+      // A step failed part-way (its list rebuild threw): its advance has no contact changes
+      // to give, but the samples taken before it go to tracer.csv, as they did when each
+      // sample ended an advance.
+      outputs.write_failed_advance_samples();
+      throw;
+    }
     const long step = sim.step_count();
     outputs.observe_steps(false, first_step);
     // Checked before anything else is written, so a blown-up state never becomes a checkpoint.
