@@ -201,6 +201,56 @@ TEST_F(Restart, ContactEventsAreTheEngineStepByStep) {
   EXPECT_EQ(chains, expected_chains);
 }
 
+// The whole stream in order, against the engine stepped one complete step at a time: each
+// step's contact changes, then its tracer sample (every 10 steps, taken inside an advance
+// by the run), then its digest (every 100) and its chain frame (every 70). A sample out of
+// place among the events, or with other bits than the engine's state at its step, fails.
+TEST_F(Restart, EventStreamIsTheEngineStepByStepSamplesIncluded) {
+  const fs::path dir = root_ / "two_threads_samples";
+  ASSERT_EQ(sh(kBinary + " run " + kDemo + " --out " + dir.string() + " --quiet --steps 1200 --threads 2" +
+               sets({"output.force_chain_every=70"})),
+            0);
+  std::vector<std::string> logged;
+  for (const std::string& e : events_of(dir))
+    if (e.rfind("B 0 ", 0) != 0 && e.rfind("T 0 ", 0) != 0 && e.rfind("D 0 ", 0) != 0 && e != "F 0")
+      logged.push_back(e);  // the start's events aside
+  Scenario s = Scenario::from_file(kDemo);
+  for (const auto& o : kScene) s.apply_override(o);
+  s.apply_override("output.force_chain_every=70");
+  SceneSetup setup = build_scene(s, "");
+  Simulation sim(s.model(), std::move(setup.bodies), setup.has_tracer, 1);
+  const long sample_every = s.integer("output.sample_every"), digest_every = s.integer("output.digest_every");
+  ASSERT_EQ(100 % sample_every, 0) << "the samples inside an advance need steps between the stability checks";
+  std::vector<std::string> expected;
+  std::vector<ContactChange> changes;
+  char buf[512];
+  for (long k = 1; k <= 1200; ++k) {
+    sim.step();
+    sim.contact_changes(changes);
+    for (const ContactChange& c : changes) {
+      std::snprintf(buf, sizeof buf, "%s %ld %u %u", c.begin ? "B" : "E", k, c.first, c.second);
+      expected.push_back(buf);
+    }
+    if (k % sample_every == 0) {
+      const StepSample t = sim.sample();
+      std::snprintf(buf, sizeof buf, "T %ld %a %a %a %a", k, t.x, t.vx, t.forces.tracer_contact_x, t.omega);
+      expected.push_back(buf);
+    }
+    if (k % digest_every == 0) {
+      std::snprintf(buf, sizeof buf, "D %ld %llx", k, (unsigned long long)sim.state_digest());
+      expected.push_back(buf);
+    }
+    if (k % 70 == 0) expected.push_back("F " + std::to_string(k));
+  }
+  EXPECT_EQ(logged, expected);
+  // tracer.csv holds the same samples: one row per sample step after the start's.
+  std::ifstream csv(dir / "tracer.csv");
+  std::string line;
+  long rows = 0;
+  while (std::getline(csv, line)) ++rows;
+  EXPECT_EQ(rows, 1 + 1 + 1200 / sample_every);  // the header and the start's row too
+}
+
 // OpenMP may start fewer threads than asked for (OMP_THREAD_LIMIT, OMP_DYNAMIC): the
 // engine then shares the bodies equally among those it got, and the run, its events
 // included, is bitwise the one-thread run.
