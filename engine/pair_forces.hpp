@@ -20,7 +20,14 @@ struct PairForceArgs {
   double kn, eta_n, kt, eta_t, mu, dt, lx, ly;
   bool periodic_y, clip;
   long bodies;  // loads stay below this body (a vector loop may load eight in a row, and prefetch)
+  // Whether the AVX-512 loop asks for the pair arrays ahead: only where they come from DRAM
+  // (kPrefetchPairsFrom bodies and more), since in cache the prefetches only cost.
+  bool prefetch_pairs = false;
 };
+
+// From about this many bodies the step's arrays (some 250 B per body) outgrow this machine's
+// last-level cache: 61k grains cost what 15k do, 243k 6% more (tests/bench/profile.md).
+constexpr long kPrefetchPairsFrom = 131072;
 
 // Pairs [begin, end). Friction = false never reads or writes spring and ft.
 // Invariant both rely on: a pair that is apart holds +0 in spring, fx, fy and ft (set when it

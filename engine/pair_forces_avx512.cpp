@@ -61,6 +61,11 @@ inline void update_flags(std::uint8_t* flags, unsigned now) {
 // the bodies come from DRAM, it took 2.5% off a step (192 against 0, 320 and 512); at 15k
 // it changed nothing (tests/bench/profile.md). A prefetch never changes a value.
 constexpr long kPrefetchAhead = 192;
+// The pair arrays (ids, flags, springs, the force buffers written) are read in order, but
+// with the bodies' arrays they are more streams than the prefetcher follows: at 971k grains
+// asking for them 128 pairs ahead took 3.3% off a step (256: the same; 512: 1%), and cost
+// 1.3% at 15k, where they are in cache (so only from kPrefetchPairsFrom bodies).
+constexpr long kPairPrefetchAhead = 128;
 template <bool Friction>
 void pair_forces_avx512(const PairForceArgs& a, long begin, long end) {
   const __m512d zero = _mm512_setzero_pd(), one = _mm512_set1_pd(1.0);
@@ -75,6 +80,17 @@ void pair_forces_avx512(const PairForceArgs& a, long begin, long end) {
     const std::uint32_t* i = a.first + k;
     const std::uint32_t* j = a.second + k;
     const FirstLanes fi = first_lanes(i, a.bodies);
+    if (const long far = k + kPairPrefetchAhead; a.prefetch_pairs && far < end) {
+      __builtin_prefetch(a.first + far);
+      __builtin_prefetch(a.second + far);
+      __builtin_prefetch(a.touching + far, 1);
+      __builtin_prefetch(a.fx + far, 1);
+      __builtin_prefetch(a.fy + far, 1);
+      if (Friction) {
+        __builtin_prefetch(a.spring + far, 1);
+        __builtin_prefetch(a.ft + far, 1);
+      }
+    }
     if (const long ahead = static_cast<long>(i[0]) + kPrefetchAhead; ahead < a.bodies) {
       __builtin_prefetch(a.x + ahead);
       __builtin_prefetch(a.y + ahead);

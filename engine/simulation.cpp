@@ -268,7 +268,7 @@ void Simulation::pair_forces(long begin, long end) {
                   model_.normal_stiffness, model_.normal_damping, model_.tangential_stiffness,
                   model_.tangential_damping, model_.grain_friction, model_.dt, model_.box_x, model_.box_y,
                   model_.y_boundary == YBoundary::periodic, model_.clip_normal_force,
-                  static_cast<long>(b.size())};
+                  static_cast<long>(b.size()), static_cast<long>(b.size()) >= prefetch_pairs_from_};
   switch (kernel_) {
     case PairKernel::avx512: pair_forces_avx512<Friction>(a, begin, end); break;
     case PairKernel::avx2: pair_forces_avx2<Friction>(a, begin, end); break;

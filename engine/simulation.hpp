@@ -139,6 +139,10 @@ class Simulation {
   // The vector kernel (bitwise equal results; automatic picks the widest the CPU has):
   // avx2 is the pair loop's, avx512 both the pair loop's and the kick-drift's.
   void set_pair_kernel(PairKernel kernel) { kernel_ = resolve_pair_kernel(kernel); }
+  // The AVX-512 pair loop asks for the pair arrays ahead from this many bodies on (default
+  // kPrefetchPairsFrom, where they come from DRAM). Never a change of values: tests turn it
+  // on for small scenes to run that path.
+  void set_pair_prefetch_from(long bodies) { prefetch_pairs_from_ = bodies; }
   PairKernel pair_kernel() const { return kernel_; }
 
   const Model& model() const { return model_; }
@@ -248,6 +252,7 @@ class Simulation {
   bool load_balancing_ = true;
   long pass_chunk_ = kDefaultPassChunkBlocks * kSumBlock;
   PairKernel kernel_ = resolve_pair_kernel(PairKernel::automatic);
+  long prefetch_pairs_from_ = kPrefetchPairsFrom;
   long step_ = 0;
   ContactList contacts_;
   long step_now_ = 0, built_at_step_ = 0;  // the step of the rebuild under way, and of the last one

@@ -240,7 +240,8 @@ std::vector<PairKernel> vector_kernels() {
 
 // The vector loops perform the scalar loops' IEEE operations lane by lane, so they must
 // agree to the bit: states, contact changes and the per-pair forces of force chains, step
-// by step, in every CI scene and with the normal force clipped.
+// by step, in every CI scene and with the normal force clipped. The vector engine asks for
+// the pair arrays ahead (the path of large scenes) as well.
 TEST(Determinism, VectorPairLoopIsBitwiseTheScalarLoop) {
   if (vector_kernels().empty()) GTEST_SKIP() << "this CPU has no AVX2: only the scalar loops run here";
   std::vector<std::pair<std::string, std::vector<std::string>>> scenes;
@@ -255,6 +256,7 @@ TEST(Determinism, VectorPairLoopIsBitwiseTheScalarLoop) {
     Simulation vector(s.model(), setup.bodies, setup.has_tracer, 2);
     scalar.set_pair_kernel(PairKernel::scalar);
     vector.set_pair_kernel(kernel);
+    vector.set_pair_prefetch_from(0);
     ASSERT_EQ(vector.pair_kernel(), kernel);
     std::vector<ContactChange> a, b;
     std::vector<ChainContact> ca, cb;
