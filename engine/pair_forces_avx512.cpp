@@ -63,7 +63,8 @@ inline void update_flags(std::uint8_t* flags, unsigned now) {
 constexpr long kPrefetchAhead = 192;
 // The pair arrays (ids, flags, springs, the force buffers written) are read in order, but
 // with the bodies' arrays they are more streams than the prefetcher follows: at 971k grains
-// asking for them 128 pairs ahead took 3.3% off a step (256: the same; 512: 1%), and cost
+// asking for them 128 pairs ahead took 3-5% off a step (two alternated sets; 256: about
+// the same; 512: 1%), and cost
 // 1.3% at 15k, where they are in cache (so only from kPrefetchPairsFrom bodies).
 constexpr long kPairPrefetchAhead = 128;
 template <bool Friction>
