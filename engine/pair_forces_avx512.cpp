@@ -64,8 +64,8 @@ constexpr long kPrefetchAhead = 192;
 // The pair arrays (ids, flags, springs, the force buffers written) are read in order, but
 // with the bodies' arrays they are more streams than the prefetcher follows: at 971k grains
 // asking for them 128 pairs ahead took 3-5% off a step (two alternated sets; 256: about
-// the same; 512: 1%), and cost
-// 1.3% at 15k, where they are in cache (so only from kPrefetchPairsFrom bodies).
+// the same; 512: 1%). At 15k, where they are in cache, it cost 1.3%: so it is done only
+// from kPrefetchPairsFrom bodies on.
 constexpr long kPairPrefetchAhead = 128;
 template <bool Friction>
 void pair_forces_avx512(const PairForceArgs& a, long begin, long end) {
