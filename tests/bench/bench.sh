@@ -40,14 +40,15 @@ run() {  # name scenario extra-args...: the fastest of `repeats` runs is kept in
 }
 ns() { field "$work/$1" "['ns_per_particle_step']"; }
 # ns per particle-step of one run of the bench scene with these extra arguments; with
-# PIN=N set, the run is pinned to core N.
+# PIN=N set, the run is pinned to core N (and writes its own directory, so that runs on
+# both cores can go at once).
 scene_ns() {
-  local pin=()
+  local pin=() out="$work/pair${PIN:-}.try"
   [ -n "${PIN:-}" ] && pin=(taskset -c "$PIN")
-  "${pin[@]}" "$bin" run "$root/scenarios/bench/periodic_lammps.toml" --initial "$pack" --out "$work/pair.try" \
+  "${pin[@]}" "$bin" run "$root/scenarios/bench/periodic_lammps.toml" --initial "$pack" --out "$out" \
     --force --quiet --steps "$steps" "$@" >/dev/null 2>&1
-  field "$work/pair.try" "['ns_per_particle_step']"
-  rm -rf "$work/pair.try"
+  field "$out" "['ns_per_particle_step']"
+  rm -rf "$out"
 }
 # Two settings of the bench scene, alternated run by run, so that a slow spell of the VM
 # (which can last minutes) falls on both: prints ns(a) / ns(b) of one such pair. The
@@ -63,23 +64,32 @@ pair_ratio() {  # extra arguments of run a, then of run b (each one word-split s
 # slower for minutes), and an unpinned one-thread run lands on either, which makes a plain
 # one/two pair read anything from 1.5 to 2.2.
 # Also the parallel efficiency, the fair figure on unequal vCPUs: the two-thread throughput
-# over the sum of the one-thread throughputs on each core, (1/T2) / (1/T0 + 1/T1).
+# over the sum of the one-thread throughputs on each core, (1/T2) / (1/T0 + 1/T1). And the
+# ceiling the machine gives at that moment: two independent one-thread runs at once, one
+# pinned to each core, over the same sum. On this VM the vCPUs' placement on the host moves:
+# in some spells two busy vCPUs slow each other (one ran 10.5 and the other 15.5 ns at once,
+# against 10.3 alone), and no code can beat that ceiling.
 thread_ratio() {
-  local best="" t b t0 t1
+  local best="" t b t0 t1 c0 c1
   for cpu in 0 1; do
     t=$(PIN=$cpu scene_ns --threads 1)
     if [ "$cpu" = 0 ]; then t0=$t; else t1=$t; fi
     if [ -z "$best" ] || awk "BEGIN {exit !($t < $best)}"; then best=$t; fi
   done
   b=$(scene_ns --threads 2)
-  awk "BEGIN {printf \"%.4f:%.4f\", $best / $b, (1 / $b) / (1 / $t0 + 1 / $t1)}"
+  PIN=0 scene_ns --threads 1 >"$work/ceiling0" & PIN=1 scene_ns --threads 1 >"$work/ceiling1"
+  wait
+  c0=$(cat "$work/ceiling0"); c1=$(cat "$work/ceiling1")
+  rm -f "$work/ceiling0" "$work/ceiling1"
+  awk "BEGIN {printf \"%.4f:%.4f:%.4f\", $best / $b, (1 / $b) / (1 / $t0 + 1 / $t1), (1 / $c0 + 1 / $c1) / (1 / $t0 + 1 / $t1)}"
 }
 alternated_pairs() {
-  thread_ratios=(); efficiencies=(); output_ratios=()
+  thread_ratios=(); efficiencies=(); ceilings=(); output_ratios=()
   for _ in $(seq "$pair_repeats"); do
     if command -v taskset >/dev/null && [ "$(nproc)" -ge 2 ]; then
       local r; r=$(thread_ratio)
-      thread_ratios+=("${r%%:*}"); efficiencies+=("${r##*:}")
+      IFS=: read -r ratio efficiency ceiling <<<"$r"
+      thread_ratios+=("$ratio"); efficiencies+=("$efficiency"); ceilings+=("$ceiling")
     else
       thread_ratios+=("$(pair_ratio "--threads 1" "--threads 2")")
     fi
@@ -158,7 +168,7 @@ out="$here/results/$(date -u +%Y-%m-%dT%H%MZ).md"
   cores=$(per_core_ratios | tr '\n' ';')
   sizes=$(size_runs | tr '\n' ';')
   /usr/bin/python3 - "$lammps_ns" "$t1" "$t2" "$q" "$fr" "$work" "${thread_ratios[*]}" "${output_ratios[*]}" \
-    "${efficiencies[*]:-}" "$cores" "$sizes" <<'PY'
+    "${efficiencies[*]:-}" "$cores" "$sizes" "${ceilings[*]:-}" <<'PY'
 import json, statistics, sys
 lammps, t1, t2, quiet, fr = map(float, sys.argv[1:6]); work = sys.argv[6]
 pairs = [float(r) for r in sys.argv[7].split()]
@@ -166,6 +176,7 @@ outputs = [float(r) for r in sys.argv[8].split()]
 efficiencies = [float(r) for r in sys.argv[9].split()]
 cores = [l.split() for l in sys.argv[10].split(";") if l.strip()]
 sizes = [l.split() for l in sys.argv[11].split(";") if l.strip()]
+ceilings = [float(r) for r in sys.argv[12].split()]
 print("- LAMMPS and dragsim (one thread) pinned to the same core, one right after the other:")
 print()
 print("| core | LAMMPS ns | dragsim ns | LAMMPS / dragsim |")
@@ -179,6 +190,10 @@ print("\n")
 if efficiencies:
     print(f"- parallel efficiency, two-thread throughput over the sum of the one-thread throughputs pinned to each core: "
           f"median {statistics.median(efficiencies):.3f} of {len(efficiencies)} alternated sets (all: {', '.join(f'{e:.3f}' for e in efficiencies)})")
+if ceilings:
+    print(f"- the machine's ceiling in the same sets, two one-thread runs at once (one per core) over the same sum: "
+          f"median {statistics.median(ceilings):.3f} (all: {', '.join(f'{c:.3f}' for c in ceilings)}); "
+          f"efficiency over the ceiling: median {statistics.median(e / c for e, c in zip(efficiencies, ceilings)):.3f}")
 if sizes:
     by_n = {}
     for n, t, rss in sizes:
