@@ -165,6 +165,9 @@ out="$here/results/$(date -u +%Y-%m-%dT%H%MZ).md"
   t1=$(ns periodic_lammps_T1); t2=$(ns periodic_lammps_T2); q=$(ns periodic_lammps_no_output)
   fr=$(ns periodic_frictionless)
   alternated_pairs
+  # Where the host put the two vCPUs (near: a fast round trip), before and after the sets.
+  g++ -O2 -fopenmp "$here/barrier_latency.cpp" -o "$work/barrier_latency"
+  echo "- $("$work/barrier_latency") (tests/bench/barrier_latency.cpp, after the alternated sets)"
   cores=$(per_core_ratios | tr '\n' ';')
   sizes=$(size_runs | tr '\n' ';')
   /usr/bin/python3 - "$lammps_ns" "$t1" "$t2" "$q" "$fr" "$work" "${thread_ratios[*]}" "${output_ratios[*]}" \
