@@ -351,7 +351,7 @@ bool Simulation::force_pass(AfterForces next) {
     if (changed) list_pair_changes(p, q, *changed);
     return q;
   };
-  long p = first_pair_of(share.begin);
+  long p = alone ? first_pair_of(share.begin) : 0;  // a team's pairs are its pair share's
   if (!alone) {
     // The pairs of the thread's pair share (its own cuts, balanced on this phase's time).
     const Share pairs = pair_share();

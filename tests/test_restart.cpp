@@ -162,58 +162,24 @@ TEST_F(Restart, OutputNeverChangesTheTrajectory) {
   EXPECT_EQ(digest_of(busy), digest_of(whole()));
 }
 
-// The run driver advances in stretches between the steps it reads state at, and writes
-// each stretch's contact events afterwards from the engine's per-step lists: the stream's
-// contact events are, step by step and in order, what an engine stepped once at a time
-// reports, and its chain frames fall where they should (at steps the stretches end on
-// without completing their kick).
-TEST_F(Restart, ContactEventsAreTheEngineStepByStep) {
+// The run driver advances in stretches between the steps it stops at (stability checks,
+// digests, chains, checkpoints) and writes each stretch's events afterwards: the contact
+// changes from the engine's per-step lists, and the tracer samples it took inside the
+// stretch. The whole stream must be, in order, what an engine stepped one complete step at
+// a time gives: each step's contact changes, then its sample (every 10 steps) bit for bit,
+// its digest (every 100) and its chain frame (every 70, at steps a stretch ends on without
+// completing its kick). A sample out of place among the events fails it.
+TEST_F(Restart, EventStreamIsTheEngineStepByStep) {
   const fs::path dir = root_ / "two_threads_chains";
   ASSERT_EQ(sh(kBinary + " run " + kDemo + " --out " + dir.string() + " --quiet --steps 1200 --threads 2" +
                sets({"output.force_chain_every=70"})),
             0);
   std::vector<std::string> logged, chains;
-  char buf[128];
-  for (const Event& e : read_event_stream((dir / "events/events.dse").string()).events) {
-    if (auto b = std::get_if<ContactBegin>(&e)) std::snprintf(buf, sizeof buf, "B %ld %u %u", (long)b->step, b->first, b->second);
-    else if (auto c = std::get_if<ContactEnd>(&e)) std::snprintf(buf, sizeof buf, "E %ld %u %u", (long)c->step, c->first, c->second);
-    else if (auto f = std::get_if<ForceChainFrame>(&e)) { chains.push_back(std::to_string(f->step)); continue; }
-    else continue;
-    if (std::string(buf).rfind("B 0 ", 0) != 0) logged.push_back(buf);  // the opening contacts aside
-  }
-  Scenario s = Scenario::from_file(kDemo);
-  for (const auto& o : kScene) s.apply_override(o);
-  SceneSetup setup = build_scene(s, "");
-  Simulation sim(s.model(), std::move(setup.bodies), setup.has_tracer, 1);
-  std::vector<std::string> expected, expected_chains = {"0"};  // a fresh run logs its start frame
-  std::vector<ContactChange> changes;
-  for (long k = 1; k <= 1200; ++k) {
-    sim.step();
-    sim.contact_changes(changes);
-    for (const ContactChange& c : changes) {
-      std::snprintf(buf, sizeof buf, "%s %ld %u %u", c.begin ? "B" : "E", k, c.first, c.second);
-      expected.push_back(buf);
-    }
-    if (k % 70 == 0) expected_chains.push_back(std::to_string(k));
-  }
-  EXPECT_GT(expected.size(), 30u);  // contacts made and broken along the way
-  EXPECT_EQ(logged, expected);
-  EXPECT_EQ(chains, expected_chains);
-}
-
-// The whole stream in order, against the engine stepped one complete step at a time: each
-// step's contact changes, then its tracer sample (every 10 steps, taken inside an advance
-// by the run), then its digest (every 100) and its chain frame (every 70). A sample out of
-// place among the events, or with other bits than the engine's state at its step, fails.
-TEST_F(Restart, EventStreamIsTheEngineStepByStepSamplesIncluded) {
-  const fs::path dir = root_ / "two_threads_samples";
-  ASSERT_EQ(sh(kBinary + " run " + kDemo + " --out " + dir.string() + " --quiet --steps 1200 --threads 2" +
-               sets({"output.force_chain_every=70"})),
-            0);
-  std::vector<std::string> logged;
-  for (const std::string& e : events_of(dir))
+  for (const std::string& e : events_of(dir)) {
+    if (e.rfind("F ", 0) == 0) chains.push_back(e.substr(2));
     if (e.rfind("B 0 ", 0) != 0 && e.rfind("T 0 ", 0) != 0 && e.rfind("D 0 ", 0) != 0 && e != "F 0")
       logged.push_back(e);  // the start's events aside
+  }
   Scenario s = Scenario::from_file(kDemo);
   for (const auto& o : kScene) s.apply_override(o);
   s.apply_override("output.force_chain_every=70");
@@ -221,8 +187,9 @@ TEST_F(Restart, EventStreamIsTheEngineStepByStepSamplesIncluded) {
   Simulation sim(s.model(), std::move(setup.bodies), setup.has_tracer, 1);
   const long sample_every = s.integer("output.sample_every"), digest_every = s.integer("output.digest_every");
   ASSERT_EQ(100 % sample_every, 0) << "the samples inside an advance need steps between the stability checks";
-  std::vector<std::string> expected;
+  std::vector<std::string> expected, expected_chains = {"0"};  // a fresh run logs its start frame
   std::vector<ContactChange> changes;
+  long contact_changes = 0;
   char buf[512];
   for (long k = 1; k <= 1200; ++k) {
     sim.step();
@@ -231,6 +198,7 @@ TEST_F(Restart, EventStreamIsTheEngineStepByStepSamplesIncluded) {
       std::snprintf(buf, sizeof buf, "%s %ld %u %u", c.begin ? "B" : "E", k, c.first, c.second);
       expected.push_back(buf);
     }
+    contact_changes += static_cast<long>(changes.size());
     if (k % sample_every == 0) {
       const StepSample t = sim.sample();
       std::snprintf(buf, sizeof buf, "T %ld %a %a %a %a", k, t.x, t.vx, t.forces.tracer_contact_x, t.omega);
@@ -240,9 +208,14 @@ TEST_F(Restart, EventStreamIsTheEngineStepByStepSamplesIncluded) {
       std::snprintf(buf, sizeof buf, "D %ld %llx", k, (unsigned long long)sim.state_digest());
       expected.push_back(buf);
     }
-    if (k % 70 == 0) expected.push_back("F " + std::to_string(k));
+    if (k % 70 == 0) {
+      expected.push_back("F " + std::to_string(k));
+      expected_chains.push_back(std::to_string(k));
+    }
   }
+  EXPECT_GT(contact_changes, 30);  // contacts made and broken along the way
   EXPECT_EQ(logged, expected);
+  EXPECT_EQ(chains, expected_chains);
   // tracer.csv holds the same samples: one row per sample step after the start's.
   std::ifstream csv(dir / "tracer.csv");
   std::string line;
