@@ -51,7 +51,7 @@ void for_each_flagged(const std::uint8_t* flags, long begin, long end, std::uint
 Simulation::Simulation(const Model& model, Bodies bodies, bool has_tracer, int threads)
     : Simulation(model, std::move(bodies), has_tracer, threads, RestoreTag{}) {
   rebuild_contacts(false);
-  force_pass(AfterForces::nothing);
+  force_pass(AfterForces::nothing, 0);  // outside a team: no pass number
 }
 
 // The largest squared displacement of bodies [begin, end) since the list was built.
@@ -86,6 +86,7 @@ void Simulation::rebuild_contacts(bool after_drift) {
     if (skin > widest) skin = std::max(model_.skin, widest);
   }
   contacts_.rebuild(bodies_, model_, has_tracer_, skin);
+  ++list_serial_;  // every thread's early pairs are found again
   built_at_step_ = step_now_;
   for (DriftBound& d : drift_bounds_) d.distance = 0.0;  // every body is at its reference
   const std::size_t pairs = contacts_.size();
@@ -328,40 +329,68 @@ constexpr double kSign[2] = {1.0, -1.0};
 }  // namespace
 
 // One force evaluation over the calling thread's share, and what follows it for each body
-// (`next`), chunk by chunk of bodies in id order. A thread alone does the pair forces chunk
-// by chunk too, so that each body's lines are loaded once per step instead of once per
-// phase: this is exact, since a body's gather needs only pairs whose first body is not
-// above it (done in its chunk or before), and a chunk's pairs read only bodies not below
-// their first (not yet kicked or drifted). In a team, other threads' pairs read bodies of
-// this share (its first and last bodies, and any near the tracer, through the tracer's
-// pairs and the periodic seam): the pair forces of its pair share come first, then a
-// barrier (chunked pairs for teams measured no faster, twice: tests/bench/profile.md).
-// Every thread of the team calls it (it holds barriers); returns the rebuild vote after a
-// kick-drift.
-bool Simulation::force_pass(AfterForces next) {
+// (`next`), chunk by chunk of bodies in id order: each chunk's pairs, then its bodies, so
+// that each body's lines are loaded once per step instead of once per phase. This is exact,
+// since a body's gather needs only pairs whose first body is not above it (done in its
+// chunk or before), and a chunk's pairs read only bodies not below their first (not yet
+// kicked or drifted). In a team, a pair with a body outside the thread's share (its first
+// and last bodies' neighbours, the periodic seam's, the tracer's) is read or written by two
+// threads: each thread computes such pairs first (its early pairs, EarlyPairs), says so,
+// and waits for the others' before its first gather. Its own chunks then skip them. No
+// other pair touches another share, so this is the only wait besides the rebuild vote.
+// Every thread of the team calls it (it holds the vote's barrier); returns the vote after
+// a kick-drift.
+bool Simulation::force_pass(AfterForces next, std::uint64_t pass) {
   const Share share = own_share();
   const bool alone = omp_get_num_threads() == 1;
   const bool friction = model_.frictional_grains(), walls = model_.has_walls(), plate = model_.has_plate_friction();
   std::vector<ContactChange>* changed = in_step_lists_ ? &changes_[thread_index()].pairs : nullptr;
-  // The pairs from p on whose first body is below `end`; returns the pair after them.
-  auto pairs_below = [&](long end, long p) {
-    const long q = first_pair_of(end, p);
+  auto compute = [&](long p, long q) {
     if (friction) pair_forces<true>(p, q);
     else pair_forces<false>(p, q);
-    if (changed) list_pair_changes(p, q, *changed);
-    return q;
   };
-  long p = alone ? first_pair_of(share.begin) : 0;  // a team's pairs are its pair share's
-  if (!alone) {
-    // The pairs of the thread's pair share (its own cuts, balanced on this phase's time).
+  // The chunks' pairs: those whose first body is in both of the thread's shares (all of
+  // them for a thread alone), [p, the first pair of `last`), less the early runs.
+  static const std::vector<std::pair<long, long>> none;
+  const std::vector<std::pair<long, long>>* early = &none;
+  long p, last = share.end, listed_to = -1;
+  if (alone) {
+    p = first_pair_of(share.begin);
+  } else {
     const Share pairs = pair_share();
-    pairs_below(pairs.end, first_pair_of(pairs.begin));
-    team_barrier(pair_shares_, body_shares_);  // the gather reads pairs of other threads
+    early = &early_pairs(share, pairs);
+    for (const auto& [begin, end] : *early) compute(begin, end);
+    pass_flags_[thread_index()].done.store(pass, std::memory_order_release);
+    pass_flags_[thread_index()].done.notify_all();
+    const long first = std::clamp(share.begin, pairs.begin, pairs.end);
+    last = std::clamp(share.end, pairs.begin, pairs.end);
+    p = first_pair_of(first);
+    // The pair share's pairs below the body share's are all early: listed first, in order.
+    if (changed) list_pair_changes(first_pair_of(pairs.begin), p, *changed);
+    listed_to = first_pair_of(pairs.end, p);
   }
+  std::size_t run = 0;  // the first early run not below p
+  auto pairs_below = [&](long end) {
+    const long q = first_pair_of(std::min(end, last), p);
+    for (long from = p; from < q;) {
+      while (run < early->size() && (*early)[run].second <= from) ++run;
+      if (run < early->size() && (*early)[run].first <= from) { from = (*early)[run].second; continue; }
+      const long to = run < early->size() ? std::min(q, (*early)[run].first) : q;
+      compute(from, to);
+      from = to;
+    }
+    if (changed) list_pair_changes(p, q, *changed);  // early ones included: in pair order
+    p = q;
+  };
+  bool waited = alone;
   double fastest = 0.0;
   for (long a = share.begin; a < share.end; a += pass_chunk_) {
     const long b = std::min(share.end, a + pass_chunk_);
-    if (alone) p = pairs_below(b, p);
+    pairs_below(b);
+    if (!waited) {  // after the first chunk's pairs: the others' early pairs are long done
+      wait_for_early_pairs(pass);
+      waited = true;
+    }
     if (friction && walls) gather_forces<true, true>(a, b);
     else if (friction) gather_forces<true, false>(a, b);
     else if (walls) gather_forces<false, true>(a, b);
@@ -384,7 +413,62 @@ bool Simulation::force_pass(AfterForces next) {
       case AfterForces::nothing: break;
     }
   }
+  // The pair share's pairs above the body share's (all early), after the chunks': in order.
+  if (changed && listed_to > p) list_pair_changes(p, listed_to, *changed);
   return (next == AfterForces::kick_drift || next == AfterForces::sampled_kick_drift) && drift_vote(share, fastest);
+}
+
+// Every run of the thread's pair share's pairs that has a body outside its body share:
+// such a pair reads or feeds another thread's bodies. Runs closer than kEarlyGap pairs are
+// joined, so that the vector loop gets long runs (an early pair needs no other thread).
+const std::vector<std::pair<long, long>>& Simulation::early_pairs(Share share, Share pairs) {
+  EarlyPairs& e = early_pairs_[thread_index()];
+  if (e.list == list_serial_ && e.share.begin == share.begin && e.share.end == share.end &&
+      e.pairs.begin == pairs.begin && e.pairs.end == pairs.end)
+    return e.runs;
+  constexpr long kEarlyGap = 64;
+  e.runs.clear();
+  const std::uint32_t* first = contacts_.first.data();
+  const std::uint32_t* second = contacts_.second.data();
+  const long begin = first_pair_of(pairs.begin), end = first_pair_of(pairs.end, begin);
+  for (long q = begin; q < end; ++q) {
+    // first < second: a body is outside when the first is below or the second above.
+    if (first[q] >= share.begin && second[q] < share.end) continue;
+    if (!e.runs.empty() && q - e.runs.back().second < kEarlyGap) e.runs.back().second = q + 1;
+    else e.runs.emplace_back(q, q + 1);
+  }
+  e.share = share;
+  e.pairs = pairs;
+  e.list = list_serial_;
+  return e.runs;
+}
+
+void Simulation::wait_for_early_pairs(std::uint64_t pass) {
+  const int me = omp_get_thread_num(), team = omp_get_num_threads();
+  bool clock_stopped = false;
+  for (int t = 0; t < team; ++t) {
+    if (t == me) continue;
+    std::atomic<std::uint64_t>& done = pass_flags_[static_cast<std::size_t>(t)].done;
+    // A flag only grows, to this pass at most (each pass ends at a barrier).
+    std::uint64_t seen = done.load(std::memory_order_acquire);
+    if (seen == pass) continue;
+    if (!clock_stopped) {
+      body_shares_.stop(me);  // waiting is not work: the balancer must not count it
+      clock_stopped = true;
+    }
+    // Spin while the team has a CPU per thread (as TeamBarrier), then sleep on the flag.
+    for (int spin = 0; team <= cpus_ && spin < 4000 && seen != pass; ++spin) {
+#if defined(__x86_64__) || defined(__i386__)
+      __builtin_ia32_pause();
+#endif
+      seen = done.load(std::memory_order_acquire);
+    }
+    while (seen != pass) {
+      done.wait(seen, std::memory_order_acquire);
+      seen = done.load(std::memory_order_acquire);
+    }
+  }
+  if (clock_stopped) body_shares_.start(me);
 }
 
 // The constant forces of bodies [begin, end), in the order they were added, after their
@@ -617,7 +701,7 @@ bool Simulation::drift_vote(Share share, double fastest) {
     moved = moved || largest_squared_drift(0, 1) > tracer_reach * tracer_reach;
   }
   rebuild_votes_[thread_index()] = moved ? 1 : 0;
-  team_barrier(body_shares_, pair_shares_);
+  team_barrier();
   for (std::uint8_t vote : rebuild_votes_) moved = moved || vote != 0;
   return moved;
 }
@@ -631,8 +715,8 @@ void Simulation::forget_drift_bounds() {
 // 1.4 against 3 us on 2 cores here). The first step starts with its first half-kick and
 // drift; then each step is one pass (force_pass) that evaluates the forces and, chunk by
 // chunk of bodies, goes on at once to the second half-kick and the next step's first
-// half-kick and drift. A team's step has two barriers (after the pair forces, and after
-// the rebuild vote), and a list rebuild one more.
+// half-kick and drift. A team's step has one barrier (after the rebuild vote), besides
+// each thread's wait for the others' early pairs (force_pass), and a list rebuild one more.
 void Simulation::advance(long steps, StepEnd end) { advance(steps, end, 0); }
 
 void Simulation::advance(long steps, StepEnd end, long sample_every) {
@@ -659,6 +743,8 @@ void Simulation::advance(long steps, StepEnd end, long sample_every) {
   std::exception_ptr failure;  // a throw may not leave a parallel region: carried out instead
   long failed_at = -1;         // the step (from 0) whose list rebuild threw
   int team = threads_;         // the threads OpenMP gave
+  const std::uint64_t first_pass = passes_ + 1;
+  passes_ += static_cast<std::uint64_t>(steps);
 #pragma omp parallel num_threads(threads_)
   {
     const int thread = omp_get_thread_num();
@@ -674,7 +760,7 @@ void Simulation::advance(long steps, StepEnd end, long sample_every) {
     for (long s = 0;; ++s) {
       // Step s has drifted.
       if (moved) {
-        pair_shares_.stop(thread);  // the rebuild is one thread's: not a measure of its speed
+        body_shares_.stop(thread);  // the rebuild is one thread's: not a measure of its speed
 #pragma omp single
         {
           try {
@@ -685,7 +771,7 @@ void Simulation::advance(long steps, StepEnd end, long sample_every) {
             failed_at = s;
           }
         }
-        pair_shares_.start(thread);
+        body_shares_.start(thread);
       }
       if (failure) break;  // the same on every thread: read after the single's barrier
       const bool last = s + 1 == steps;
@@ -693,7 +779,8 @@ void Simulation::advance(long steps, StepEnd end, long sample_every) {
       const bool sampled = !last && sample_every > 0 && now % sample_every == 0;
       moved = force_pass(last      ? (complete ? AfterForces::half_kick : AfterForces::nothing)
                          : sampled ? AfterForces::sampled_kick_drift
-                                   : AfterForces::kick_drift);
+                                   : AfterForces::kick_drift,
+                         first_pass + static_cast<std::uint64_t>(s));
       // After the pass's vote (a barrier): every block's sums are in, and none changes
       // before the next step's gather, behind this thread's next barrier.
       if (sampled && thread == 0) record_sample(now);
@@ -706,8 +793,9 @@ void Simulation::advance(long steps, StepEnd end, long sample_every) {
   step_ += done;
   listed_steps_ = done;
   // A bound holds for its thread's share: not after the cuts move, nor after a smaller team.
-  pair_shares_.end_steps(done);
-  if (body_shares_.end_steps(done) || team != threads_) forget_drift_bounds();
+  const bool cuts_moved = body_shares_.end_steps(done);
+  if (cuts_moved) pair_shares_.fix(body_shares_.cuts());  // balancing: the pair cuts follow
+  if (cuts_moved || team != threads_) forget_drift_bounds();
   if (failure) {
     // The bodies have drifted but the list may be half built: no further step, and no
     // contact changes from lists that this step did not fill.
@@ -733,23 +821,25 @@ void Simulation::run(long steps) {
 Share Simulation::own_share() const { return body_shares_.share(omp_get_thread_num(), omp_get_num_threads()); }
 Share Simulation::pair_share() const { return pair_shares_.share(omp_get_thread_num(), omp_get_num_threads()); }
 
-void Simulation::team_barrier(ThreadShares& ending, ThreadShares& next) {
+void Simulation::team_barrier() {
   const int thread = omp_get_thread_num(), team = omp_get_num_threads();
-  ending.stop(thread);
+  body_shares_.stop(thread);
   if (team <= cpus_) {
     barrier_.wait(team);
   } else {
 #pragma omp barrier
   }
-  next.start(thread);
+  body_shares_.start(thread);
 }
 
 void Simulation::set_threads(int threads) {
   threads_ = threads < 1 ? 1 : threads;
   cpus_ = omp_get_num_procs();
   body_shares_.reset(static_cast<long>(bodies_.size()), threads_, load_balancing_);
-  pair_shares_.reset(static_cast<long>(bodies_.size()), threads_, load_balancing_);
+  pair_shares_.reset(static_cast<long>(bodies_.size()), threads_, false);  // they follow body_shares_
   forget_drift_bounds();
+  pass_flags_.resize(static_cast<std::size_t>(threads_));
+  early_pairs_.resize(static_cast<std::size_t>(threads_));
 }
 
 void Simulation::fix_thread_shares(const std::vector<long>& cuts, const std::vector<long>& pair_cuts) {
@@ -771,7 +861,7 @@ void Simulation::set_pass_chunk(long blocks) {
 void Simulation::set_load_balancing(bool on) {
   load_balancing_ = on;
   body_shares_.reset(static_cast<long>(bodies_.size()), threads_, load_balancing_);
-  pair_shares_.reset(static_cast<long>(bodies_.size()), threads_, load_balancing_);
+  pair_shares_.reset(static_cast<long>(bodies_.size()), threads_, false);  // they follow body_shares_
   forget_drift_bounds();
 }
 

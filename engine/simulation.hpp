@@ -1,8 +1,10 @@
 // The DEM engine: bodies, contacts and a velocity Verlet step, in a fixed order that does
 // not depend on the thread count. Knows nothing about files. See MODEL.md for the physics.
 #pragma once
+#include <atomic>
 #include <cstdint>
 #include <limits>
+#include <utility>
 #include <vector>
 
 #include "engine/bodies.hpp"
@@ -212,7 +214,13 @@ class Simulation {
   enum class AfterForces { nothing, half_kick, kick_drift, sampled_kick_drift };
   // The forces of the calling thread's share and then `next`, chunk by chunk; called by
   // every thread of the team (it holds barriers). Returns the rebuild vote after a drift.
-  bool force_pass(AfterForces next);
+  // `pass` numbers the pass (the same on every thread): a team's threads tell each other
+  // with it that their early pairs are done.
+  bool force_pass(AfterForces next, std::uint64_t pass);
+  // The calling thread's early pairs (below), found again if its shares or the list changed.
+  const std::vector<std::pair<long, long>>& early_pairs(Share share, Share pairs);
+  // Before a team thread's first gather of pass `pass`: every other thread's early pairs are done.
+  void wait_for_early_pairs(std::uint64_t pass);
   template <bool Friction> void pair_forces(long begin, long end);
   void list_pair_changes(long begin, long end, std::vector<ContactChange>& out) const;
   // The index of the body's first pair as first body (of the first pair after it if none);
@@ -229,21 +237,41 @@ class Simulation {
   void require_complete(const char* what) const;
   Share own_share() const;   // the calling thread's bodies (body_shares_)
   Share pair_share() const;  // the bodies whose pairs it computes (pair_shares_)
-  // A barrier, left out of the thread's busy time: it ends the `ending` phase's clock and
-  // starts the `next` one's.
-  void team_barrier(ThreadShares& ending, ThreadShares& next);
+  // A barrier, left out of the thread's busy time.
+  void team_barrier();
   void forget_drift_bounds();  // the shares changed: each thread looks at its bodies again
 
   Model model_;
   Bodies bodies_;
   bool has_tracer_;
   int threads_;
-  // The threads' shares of a step's two phases, each balanced on its own busy time: the
-  // pair forces (by first body: a thread's pairs are a run of the list) and the bodies'
-  // gather, kicks and drift. Balanced as one, each barrier waited for the thread that was
-  // slower in its phase (the one with the tracer's and the periodic seam's pairs in the
-  // first, the other in the second): about 2 us of each 40 us phase at 15k grains.
+  // The threads' shares: of the bodies (gather, kicks and drift; balanced on each thread's
+  // busy time in the whole step) and of the pair forces, by first body (a thread's pairs
+  // are a run of the list). The pair cuts follow the body cuts, except where a test fixes
+  // them apart (fix_thread_shares).
   ThreadShares body_shares_, pair_shares_;
+  // Per thread: its "early pairs", runs [first, second) of its pair share's pairs, in order,
+  // that hold every pair with a body outside its body share (with the pairs between them
+  // where runs lie close). A team thread computes them first in its pass and then says so
+  // (pass_flags_): no other thread's gather or drift needs any other pair of it, and it
+  // needs none of theirs but their early pairs. So a team's step has one barrier (the
+  // rebuild vote) and each thread's pass goes chunk by chunk as a thread alone does.
+  struct alignas(64) EarlyPairs {
+    std::vector<std::pair<long, long>> runs;
+    Share share{-1, -1}, pairs{-1, -1};  // the shares they were found for
+    long list = -1;                      // and the list (list_serial_)
+  };
+  std::vector<EarlyPairs> early_pairs_;
+  long list_serial_ = 0;  // counts list rebuilds, for early_pairs()
+  // Per thread: the number of the last pass whose early pairs it has done; one line each.
+  struct alignas(64) PassFlag {
+    std::atomic<std::uint64_t> done{0};
+    PassFlag() = default;
+    PassFlag(const PassFlag&) {}  // a copy is a new engine's, outside a team
+    PassFlag& operator=(const PassFlag&) { return *this; }
+  };
+  std::vector<PassFlag> pass_flags_;
+  std::uint64_t passes_ = 0;  // passes numbered so far (never reset: flags hold earlier numbers)
   // The barriers inside a step: TeamBarrier when the team has a CPU per thread (cpus_, the
   // CPUs this process may run on), OpenMP's when it has not (a spinning thread would hold a
   // CPU that the thread it waits for needs).
