@@ -18,6 +18,12 @@ endif()
 gtest_discover_tests(dragsim_tests DISCOVERY_TIMEOUT 60
   PROPERTIES TIMEOUT 600 ENVIRONMENT "OMP_WAIT_POLICY=PASSIVE")
 
+# A team smaller than the engine's thread count (OpenMP gives 2 of the 3 asked for).
+add_test(NAME SmallerOpenMPTeamIsBitwiseOneThread
+  COMMAND dragsim_tests --gtest_filter=Determinism.ThreeThreadsOnAnOpenMPTeamOfTwoAreOneThreadsBits)
+set_tests_properties(SmallerOpenMPTeamIsBitwiseOneThread PROPERTIES TIMEOUT 600
+  ENVIRONMENT "OMP_THREAD_LIMIT=2;OMP_WAIT_POLICY=PASSIVE;DRAGSIM_EXPECT_TEAM_OF_TWO=1")
+
 # Slow suites (full 210 x 105 box): label "slow"; `tools/test.sh --slow` runs them.
 file(GLOB SLOW_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/slow/test_*.cpp)
 if(SLOW_SOURCES)

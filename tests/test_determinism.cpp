@@ -8,9 +8,12 @@
 #include <cstring>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <map>
 #include <stdexcept>
 #include <string>
+
+#include <omp.h>
 
 #include "engine/adaptive_skin.hpp"
 #include "engine/simulation.hpp"
@@ -810,5 +813,56 @@ TEST(Determinism, AdvanceInOneRegionIsBitwiseSingleSteps) {
       segments.complete_kick();
       EXPECT_EQ(segments.state_digest(), single.state_digest()) << scene.name;
     }
+  }
+}
+
+// OpenMP may give a team fewer threads than asked (a thread limit, nested regions). The
+// engine then splits the bodies equally over the team it got, drops its drift bounds, and
+// its threads wait only for the team's flags. ctest runs this under OMP_THREAD_LIMIT=2
+// (SmallerOpenMPTeamIsBitwiseOneThread) with three threads asked: the same digests,
+// samples and contact changes as one thread, with rebuilds and samples inside advances.
+TEST(Determinism, ThreeThreadsOnAnOpenMPTeamOfTwoAreOneThreadsBits) {
+  int team = 0;
+#pragma omp parallel num_threads(3)
+  {
+#pragma omp single
+    team = omp_get_num_threads();
+  }
+  const bool expected = std::getenv("DRAGSIM_EXPECT_TEAM_OF_TWO") != nullptr;
+  if (team != 2) {
+    if (expected) FAIL() << "OMP_THREAD_LIMIT=2 should give a team of 2 for 3 threads, got " << team;
+    GTEST_SKIP() << "needs OMP_THREAD_LIMIT=2 (ctest's SmallerOpenMPTeamIsBitwiseOneThread)";
+  }
+  Lcg rng(77);
+  for (const CiScene& scene : ci_scenes()) {
+    std::vector<std::string> overrides = scene.overrides;
+    overrides.push_back("run.skin=0.05");  // list rebuilds inside the advances
+    overrides.push_back("tracer.force=20");
+    const Scenario s = ci_scenario(overrides);
+    const SceneSetup setup = build_scene(s, "");
+    Simulation one(s.model(), setup.bodies, setup.has_tracer, 1);
+    Simulation three(s.model(), setup.bodies, setup.has_tracer, 3);
+    one.list_contact_changes(true);
+    three.list_contact_changes(true);
+    std::vector<ContactChange> a, b;
+    long samples = 0;
+    while (three.step_count() < 1500) {
+      const long n = 1 + rng.next(120);
+      const StepEnd end = (three.step_count() + n) % 10 == 0 || rng.next(2) == 0 ? StepEnd::complete : StepEnd::kick_pending;
+      one.advance(n, end, 10);
+      three.advance(n, end, 10);
+      ASSERT_EQ(three.samples().size(), one.samples().size()) << scene.name;
+      for (std::size_t k = 0; k < one.samples().size(); ++k)
+        ASSERT_TRUE(same_sample(three.samples()[k], one.samples()[k])) << scene.name;
+      samples += static_cast<long>(one.samples().size());
+      for (long step = three.step_count() - n + 1; step <= three.step_count(); ++step) {
+        one.contact_changes(step, a);
+        three.contact_changes(step, b);
+        ASSERT_TRUE(same_changes(a, b)) << scene.name << ": step " << step;
+      }
+      if (end == StepEnd::complete) ASSERT_EQ(three.state_digest(), one.state_digest()) << scene.name;
+    }
+    EXPECT_GT(three.contacts().rebuild_count(), 3) << scene.name << ": rebuilds must fall inside advances";
+    EXPECT_GT(samples, 100) << scene.name;
   }
 }
