@@ -413,6 +413,9 @@ bool Simulation::force_pass(AfterForces next, std::uint64_t pass) {
       case AfterForces::nothing: break;
     }
   }
+  // Every thread waits, one with no bodies too: after this pass's waits every thread has
+  // read the last pass's rebuild votes and samples, so none may be overwritten.
+  if (!waited) wait_for_early_pairs(pass);
   // The pair share's pairs above the body share's (all early), after the chunks': in order.
   if (changed && listed_to > p) list_pair_changes(p, listed_to, *changed);
   return (next == AfterForces::kick_drift || next == AfterForces::sampled_kick_drift) && drift_vote(share, fastest);
