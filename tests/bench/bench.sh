@@ -132,6 +132,11 @@ size_runs() {
   done
 }
 
+# The share of this VM's CPU time that the host took for others ("steal", /proc/stat), from
+# here to the end: a busy host makes every timing above slow and noisy.
+steal_ticks() { awk '/^cpu /{print $9, $2 + $3 + $4 + $5 + $6 + $7 + $8 + $9}' /proc/stat; }
+read -r steal_start total_start <<<"$(steal_ticks)"
+
 out="$here/results/$(date -u +%Y-%m-%dT%H%MZ).md"
 {
   echo "# Benchmark $(date -u +%Y-%m-%dT%H:%MZ)"
@@ -225,6 +230,9 @@ print(f"- frictionless against frictional: {fr / t1:.2f} of the cost")
 print(f"- marginal memory: {marginal:.0f} B per particle, (RSS(N2) - RSS(N1)) / (N2 - N1) between the 420 x 105 and 105 x 105 walls scenes ({big['particles']} and {small['particles']} bodies), read from packing files")
 print(f"  (RSS moves with the allocator; the engine's own arrays hold {engine:.0f} B per particle, by capacity)")
 PY
+  read -r steal_end total_end <<<"$(steal_ticks)"
+  awk -v s=$((steal_end - steal_start)) -v t=$((total_end - total_start)) \
+    'BEGIN {printf "- the host took %.1f%% of this VM'"'"'s CPU time while the timings ran (steal, /proc/stat)\n", (t > 0 ? 100 * s / t : 0)}'
   echo
   echo "Where the time goes, and what was tried: tests/bench/profile.md."
 } | tee "$out"
