@@ -1,9 +1,9 @@
 // The threads' shares of the bodies, and how they follow the threads' speeds.
 //
-// Thread t owns the bodies of blocks [cut[t], cut[t + 1]), blocks of kSumBlock bodies, in
-// one phase of a step (the engine keeps one ThreadShares for its pair forces, by first
-// body, and one for its bodies' gather, kicks and drift), so that its bodies, their pairs
-// and their buffers stay in its core's cache. The bits never depend on where the cuts lie:
+// Thread t owns the bodies of blocks [cut[t], cut[t + 1]), blocks of kSumBlock bodies
+// (the engine balances its bodies' shares on each thread's busy time over the whole step,
+// and the pair forces, by first body, follow the same cuts), so that its bodies, their
+// pairs and their buffers stay in its core's cache. The bits never depend on where the cuts lie:
 // every per-body and per-pair operation is computed alone, and the sums are taken per block
 // and added in block order. So the cuts may move. With balancing on, each thread's busy
 // time (its time in the phase, barrier waits left out) is summed over a window of steps,
