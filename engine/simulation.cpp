@@ -353,16 +353,15 @@ bool Simulation::force_pass(AfterForces next, std::uint64_t pass) {
   // them for a thread alone), [p, the first pair of `last`), less the early runs.
   static const std::vector<std::pair<long, long>> none;
   const std::vector<std::pair<long, long>>* early = &none;
-  long p, last = share.end, listed_to = -1;
+  long p, first = share.begin, last = share.end, listed_to = -1;
   if (alone) {
     p = first_pair_of(share.begin);
   } else {
     const Share pairs = pair_share();
     early = &early_pairs(share, pairs);
     for (const auto& [begin, end] : *early) compute(begin, end);
-    pass_flags_[thread_index()].done.store(pass, std::memory_order_release);
-    pass_flags_[thread_index()].done.notify_all();
-    const long first = std::clamp(share.begin, pairs.begin, pairs.end);
+    pass_flags_[thread_index()].publish(pass);
+    first = std::clamp(share.begin, pairs.begin, pairs.end);
     last = std::clamp(share.end, pairs.begin, pairs.end);
     p = first_pair_of(first);
     // The pair share's pairs below the body share's are all early: listed first, in order.
@@ -371,7 +370,8 @@ bool Simulation::force_pass(AfterForces next, std::uint64_t pass) {
   }
   std::size_t run = 0;  // the first early run not below p
   auto pairs_below = [&](long end) {
-    const long q = first_pair_of(std::min(end, last), p);
+    // A chunk below the pair share (first_pair_of needs an answer not below p) has none.
+    const long q = std::min(end, last) <= first ? p : first_pair_of(std::min(end, last), p);
     for (long from = p; from < q;) {
       while (run < early->size() && (*early)[run].second <= from) ++run;
       if (run < early->size() && (*early)[run].first <= from) { from = (*early)[run].second; continue; }
@@ -450,26 +450,13 @@ void Simulation::wait_for_early_pairs(std::uint64_t pass) {
   const int me = omp_get_thread_num(), team = omp_get_num_threads();
   bool clock_stopped = false;
   for (int t = 0; t < team; ++t) {
-    if (t == me) continue;
-    std::atomic<std::uint64_t>& done = pass_flags_[static_cast<std::size_t>(t)].done;
-    // A flag only grows, to this pass at most (each pass ends at a barrier).
-    std::uint64_t seen = done.load(std::memory_order_acquire);
-    if (seen == pass) continue;
+    PassFlag& flag = pass_flags_[static_cast<std::size_t>(t)];
+    if (t == me || flag.published(pass)) continue;
     if (!clock_stopped) {
       body_shares_.stop(me);  // waiting is not work: the balancer must not count it
       clock_stopped = true;
     }
-    // Spin while the team has a CPU per thread (as TeamBarrier), then sleep on the flag.
-    for (int spin = 0; team <= cpus_ && spin < 4000 && seen != pass; ++spin) {
-#if defined(__x86_64__) || defined(__i386__)
-      __builtin_ia32_pause();
-#endif
-      seen = done.load(std::memory_order_acquire);
-    }
-    while (seen != pass) {
-      done.wait(seen, std::memory_order_acquire);
-      seen = done.load(std::memory_order_acquire);
-    }
+    flag.wait(pass, team <= cpus_);  // spins only while each thread has a CPU (as TeamBarrier)
   }
   if (clock_stopped) body_shares_.start(me);
 }
@@ -785,7 +772,8 @@ void Simulation::advance(long steps, StepEnd end, long sample_every) {
                                    : AfterForces::kick_drift,
                          first_pass + static_cast<std::uint64_t>(s));
       // After the pass's vote (a barrier): every block's sums are in, and none changes
-      // before the next step's gather, behind this thread's next barrier.
+      // before this thread has published its next early pairs (every thread waits for
+      // them before it kicks a body).
       if (sampled && thread == 0) record_sample(now);
       if (in_step_lists_) changes_[static_cast<std::size_t>(thread)].end_step();
       if (last) break;

@@ -12,6 +12,7 @@
 #include "engine/kick_drift.hpp"
 #include "engine/model.hpp"
 #include "engine/pair_forces.hpp"
+#include "engine/pass_flag.hpp"
 #include "engine/team_barrier.hpp"
 #include "engine/thread_shares.hpp"
 
@@ -264,12 +265,6 @@ class Simulation {
   std::vector<EarlyPairs> early_pairs_;
   long list_serial_ = 0;  // counts list rebuilds, for early_pairs()
   // Per thread: the number of the last pass whose early pairs it has done; one line each.
-  struct alignas(64) PassFlag {
-    std::atomic<std::uint64_t> done{0};
-    PassFlag() = default;
-    PassFlag(const PassFlag&) {}  // a copy is a new engine's, outside a team
-    PassFlag& operator=(const PassFlag&) { return *this; }
-  };
   std::vector<PassFlag> pass_flags_;
   std::uint64_t passes_ = 0;  // passes numbered so far (never reset: flags hold earlier numbers)
   // The barriers inside a step: TeamBarrier when the team has a CPU per thread (cpus_, the

@@ -830,7 +830,9 @@ TEST(Determinism, ThreeThreadsOnAnOpenMPTeamOfTwoAreOneThreadsBits) {
   }
   const bool expected = std::getenv("DRAGSIM_EXPECT_TEAM_OF_TWO") != nullptr;
   if (team != 2) {
-    if (expected) FAIL() << "OMP_THREAD_LIMIT=2 should give a team of 2 for 3 threads, got " << team;
+    if (expected) {
+      FAIL() << "OMP_THREAD_LIMIT=2 should give a team of 2 for 3 threads, got " << team;
+    }
     GTEST_SKIP() << "needs OMP_THREAD_LIMIT=2 (ctest's SmallerOpenMPTeamIsBitwiseOneThread)";
   }
   Lcg rng(77);
@@ -860,9 +862,34 @@ TEST(Determinism, ThreeThreadsOnAnOpenMPTeamOfTwoAreOneThreadsBits) {
         three.contact_changes(step, b);
         ASSERT_TRUE(same_changes(a, b)) << scene.name << ": step " << step;
       }
-      if (end == StepEnd::complete) ASSERT_EQ(three.state_digest(), one.state_digest()) << scene.name;
+      if (end == StepEnd::complete) {
+        ASSERT_EQ(three.state_digest(), one.state_digest()) << scene.name;
+      }
     }
     EXPECT_GT(three.contacts().rebuild_count(), 3) << scene.name << ": rebuilds must fall inside advances";
     EXPECT_GT(samples, 100) << scene.name;
+  }
+}
+
+// An engine assigned from another (a = c) takes c's pass numbers: its threads' flags must
+// not keep its own older numbers, or a thread could take a stale flag for its partner's
+// early pairs of this pass and drift bodies those pairs still read. A review found it; with
+// the flags kept, 2 of 3 runs of ten repeats failed, so thirty are run. Pair cuts apart
+// from the body cuts give both threads early pairs.
+TEST(Determinism, AnEngineAssignedFromAnotherStepsAsItsSourceWould) {
+  const Scenario s = ci_scenario();
+  const SceneSetup setup = build_scene(s, "");
+  const long blocks = sum_blocks(static_cast<long>(setup.bodies.size()));
+  Simulation reference(s.model(), setup.bodies, setup.has_tracer, 1);
+  reference.advance(10, StepEnd::complete);
+  reference.advance(20, StepEnd::complete);
+  for (int repeat = 0; repeat < 30; ++repeat) {
+    Simulation a(s.model(), setup.bodies, setup.has_tracer, 2), c(s.model(), setup.bodies, setup.has_tracer, 2);
+    for (Simulation* sim : {&a, &c}) sim->fix_thread_shares({0, blocks / 2, blocks}, {0, 1, blocks});
+    a.advance(11, StepEnd::complete);
+    c.advance(10, StepEnd::complete);
+    a = c;
+    a.advance(20, StepEnd::complete);
+    ASSERT_EQ(a.state_digest(), reference.state_digest()) << "repeat " << repeat;
   }
 }
