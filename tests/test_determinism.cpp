@@ -113,6 +113,14 @@ const std::vector<CiScene>& ci_scenes() {
   return scenes;
 }
 
+// The CI scene with a thin skin and a strong pull: list rebuilds every few dozen steps.
+Scenario rebuilding_scenario(const CiScene& scene) {
+  std::vector<std::string> overrides = scene.overrides;
+  overrides.push_back("run.skin=0.05");
+  overrides.push_back("tracer.force=20");
+  return ci_scenario(overrides);
+}
+
 }  // namespace
 
 TEST(Determinism, SameDigestForOneTwoThreeAndEightThreadsRepeated) {
@@ -767,10 +775,7 @@ TEST(Determinism, ListRebuildsExactlyWhenADisplacementPassesHalfTheSkin) {
 // and the same contact changes, step by step, read back from its lists afterwards.
 TEST(Determinism, AdvanceInOneRegionIsBitwiseSingleSteps) {
   for (const CiScene& scene : ci_scenes()) {
-    std::vector<std::string> overrides = scene.overrides;
-    overrides.push_back("run.skin=0.05");  // list rebuilds inside the segments
-    overrides.push_back("tracer.force=20");
-    const Scenario s = ci_scenario(overrides);
+    const Scenario s = rebuilding_scenario(scene);  // list rebuilds inside the segments
     const SceneSetup setup = build_scene(s, "");
     for (int threads : {1, 2, 3}) {
       Simulation single(s.model(), setup.bodies, setup.has_tracer, 1);
@@ -837,10 +842,7 @@ TEST(Determinism, ThreeThreadsOnAnOpenMPTeamOfTwoAreOneThreadsBits) {
   }
   Lcg rng(77);
   for (const CiScene& scene : ci_scenes()) {
-    std::vector<std::string> overrides = scene.overrides;
-    overrides.push_back("run.skin=0.05");  // list rebuilds inside the advances
-    overrides.push_back("tracer.force=20");
-    const Scenario s = ci_scenario(overrides);
+    const Scenario s = rebuilding_scenario(scene);  // list rebuilds inside the advances
     const SceneSetup setup = build_scene(s, "");
     Simulation one(s.model(), setup.bodies, setup.has_tracer, 1);
     Simulation three(s.model(), setup.bodies, setup.has_tracer, 3);
