@@ -11,6 +11,8 @@
 #include <atomic>
 #include <cstdint>
 
+#include "engine/spin_wait.hpp"
+
 namespace dragsim {
 
 class PassFlag {
@@ -32,14 +34,9 @@ class PassFlag {
   }
   bool published(std::uint64_t pass) const { return done_.load(std::memory_order_acquire) == pass; }
   // Returns once pass `pass` is published (a flag only grows, to the waiter's pass at most).
-  // Spins first while each thread has a CPU of its own, then sleeps.
+  // Spins first while each thread has a CPU of its own (spin_until), then sleeps.
   void wait(std::uint64_t pass, bool spin) {
-    for (int k = 0; spin && k < kSpins; ++k) {
-      if (published(pass)) return;
-#if defined(__x86_64__) || defined(__i386__)
-      __builtin_ia32_pause();
-#endif
-    }
+    if (spin && spin_until([&] { return published(pass); })) return;
     // Counted before the last look: either the publisher sees the count, or this look
     // sees its pass (both seq_cst).
     sleepers_.fetch_add(1, std::memory_order_seq_cst);
@@ -49,7 +46,6 @@ class PassFlag {
   }
 
  private:
-  static constexpr int kSpins = 4000;  // about 0.1 ms, as TeamBarrier
   alignas(64) std::atomic<std::uint64_t> done_{0};
   std::atomic<unsigned> sleepers_{0};  // on the flag's line: read just after the store
 };

@@ -1,7 +1,6 @@
 // The DEM engine: bodies, contacts and a velocity Verlet step, in a fixed order that does
 // not depend on the thread count. Knows nothing about files. See MODEL.md for the physics.
 #pragma once
-#include <atomic>
 #include <cstdint>
 #include <limits>
 #include <utility>

@@ -11,6 +11,8 @@
 #pragma once
 #include <atomic>
 
+#include "engine/spin_wait.hpp"
+
 namespace dragsim {
 
 class TeamBarrier {
@@ -34,20 +36,11 @@ class TeamBarrier {
       generation_.notify_all();  // a system call only if a thread sleeps on it
       return;
     }
-    // A wait within a step of 15k grains is microseconds: spin for about 0.1 ms (a pause
-    // is 20-30 ns here), then sleep, so that a thread whose partner lost its CPU to another
-    // process does not hold its own CPU for long (libgomp spins for longer).
-    for (int spin = 0; spin < kSpins; ++spin) {
-      if (generation_.load(std::memory_order_acquire) != generation) return;
-#if defined(__x86_64__) || defined(__i386__)
-      __builtin_ia32_pause();  // lets the core's other work (and its sibling) go on
-#endif
-    }
+    if (spin_until([&] { return generation_.load(std::memory_order_acquire) != generation; })) return;
     while (generation_.load(std::memory_order_acquire) == generation) generation_.wait(generation, std::memory_order_acquire);
   }
 
  private:
-  static constexpr int kSpins = 4000;
   // On lines of their own: the arrivals write one, the spinning threads read the other.
   alignas(64) std::atomic<unsigned> arrived_{0};
   alignas(64) std::atomic<unsigned> generation_{0};
