@@ -12,6 +12,7 @@
 #include "engine/model.hpp"
 #include "engine/pair_forces.hpp"
 #include "engine/pass_flag.hpp"
+#include "engine/state_health.hpp"
 #include "engine/team_barrier.hpp"
 #include "engine/thread_shares.hpp"
 
@@ -165,6 +166,10 @@ class Simulation {
   double elastic_energy() const;        // normal and tangential springs, walls included
   // Over touching pairs and walls; `body` (optional) gets one body of the worst contact.
   double largest_overlap(std::uint32_t* body = nullptr) const;
+  // Whether the state has blown up (engine/state_health.hpp), scanned by the team, each
+  // thread over its own shares; the overlap is measured only when it may exceed the limit.
+  // The same answer for any thread count and shares.
+  StateHealth health(double overlap_limit) const;
   long touching_pairs() const;
   // Minimum-image separation r_i - r_j (periodic x, and y when periodic).
   void separation(std::uint32_t i, std::uint32_t j, double& dx, double& dy) const {

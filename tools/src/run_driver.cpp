@@ -61,45 +61,27 @@ class StopSignals {
 // body moving more than a twentieth of a grain per step (energy growing without bound).
 // Returns what went wrong, naming the step, the body and the likely cause; empty if fine.
 std::string stability_problem(const Simulation& sim, double small_diameter, double contact_time) {
-  const Bodies& b = sim.bodies();
+  const StateHealth health = sim.health(0.5 * small_diameter);
   const double dt = sim.model().dt;
-  std::ostringstream cause;
-  if (dt > contact_time / 50.0)
-    cause << "Likely cause: dt too large for k_n and m: contact time is " << contact_time << ", dt is " << dt
-          << " (keep dt below about contact time / 50)";
-  else
-    cause << "dt is small enough for k_n and m (contact time " << contact_time << ", dt " << dt
-          << "), so the likely cause is a load too large for k_n: the tracer force F_ex = "
-          << sim.model().tracer_force << " drives grains into each other faster than the springs can part them";
+  const bool too_fast = health.fastest_speed * dt > 0.05 * small_diameter;
+  if (health.non_finite_body == StateHealth::kNone && !too_fast && !health.overlap_exceeded) return {};
   std::ostringstream msg;
-  double fastest = 0.0;
-  std::size_t fastest_body = 0;
-  for (std::size_t i = 0; i < b.size(); ++i) {
-    if (!std::isfinite(b.x[i] + b.y[i] + b.vx[i] + b.vy[i] + b.omega[i])) {
-      msg << "the state blew up at step " << sim.step_count() << ": body " << i
-          << " has a non-finite position or velocity. " << cause.str();
-      return msg.str();
-    }
-    const double speed2 = b.vx[i] * b.vx[i] + b.vy[i] * b.vy[i];
-    if (speed2 > fastest) {
-      fastest = speed2;
-      fastest_body = i;
-    }
-  }
-  fastest = std::sqrt(fastest);
-  if (fastest * dt > 0.05 * small_diameter) {
-    msg << "the state blew up at step " << sim.step_count() << ": body " << fastest_body << " moves at " << fastest
-        << " d/tau, over a twentieth of a grain per step: the energy is growing without bound. " << cause.str();
-    return msg.str();
-  }
-  std::uint32_t body = 0;
-  const double overlap = sim.largest_overlap(&body);
-  if (overlap > 0.5 * small_diameter) {
-    msg << "the state blew up at step " << sim.step_count() << ": body " << body << " overlaps by " << overlap
-        << " d, over half a small grain. " << cause.str();
-    return msg.str();
-  }
-  return {};
+  msg << "the state blew up at step " << sim.step_count() << ": body ";
+  if (health.non_finite_body != StateHealth::kNone)
+    msg << health.non_finite_body << " has a non-finite position or velocity. ";
+  else if (too_fast)
+    msg << health.fastest_body << " moves at " << health.fastest_speed
+        << " d/tau, over a twentieth of a grain per step: the energy is growing without bound. ";
+  else
+    msg << health.overlap_body << " overlaps by " << health.largest_overlap << " d, over half a small grain. ";
+  if (dt > contact_time / 50.0)
+    msg << "Likely cause: dt too large for k_n and m: contact time is " << contact_time << ", dt is " << dt
+        << " (keep dt below about contact time / 50)";
+  else
+    msg << "dt is small enough for k_n and m (contact time " << contact_time << ", dt " << dt
+        << "), so the likely cause is a load too large for k_n: the tracer force F_ex = "
+        << sim.model().tracer_force << " drives grains into each other faster than the springs can part them";
+  return msg.str();
 }
 
 class Progress {
@@ -386,7 +368,9 @@ int drive_run_logged(Simulation& sim, const Scenario& scenario, const RunDirecto
   const long first = sim.step_count();
   Progress progress(first, target, !options.quiet);
   const long sample_every = scenario.integer("output.sample_every");
-  const long stability_every = 100;  // O(N + pairs) once in 100 steps: about 0.5% (0.1 ms at 15k, 6 ms at 971k)
+  // O(N + pairs) once in 100 steps, by the thread team (engine/state_health.hpp): 0.12 ms at
+  // 15k on one thread, 0.07 ms on two, about 0.7% of the steps between.
+  const long stability_every = 100;
   const long checkpoint_every = scenario.integer("output.checkpoint_every");
   double window_v = 0.0, window_f = 0.0;
   long window_n = 0;
