@@ -40,6 +40,8 @@ add_executable(dragsim_work_precision ${CMAKE_CURRENT_SOURCE_DIR}/bench/work_pre
 target_link_libraries(dragsim_work_precision PRIVATE dragsim_app)
 add_executable(dragsim_step_profile ${CMAKE_CURRENT_SOURCE_DIR}/bench/step_profile.cpp)
 target_link_libraries(dragsim_step_profile PRIVATE dragsim_app)
+add_executable(dragsim_team_efficiency ${CMAKE_CURRENT_SOURCE_DIR}/bench/team_efficiency.cpp)
+target_link_libraries(dragsim_team_efficiency PRIVATE dragsim_app)
 
 # A sweep through a real single-node Slurm (root, slurm-wlm and munge, which tools/setup.sh
 # installs); skipped with a notice (exit 77) only when not root, failed when Slurm is broken.

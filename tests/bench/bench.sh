@@ -173,6 +173,12 @@ out="$here/results/$(date -u +%Y-%m-%dT%H%MZ).md"
   # Where the host put the two vCPUs (near: a fast round trip), before and after the sets.
   g++ -O2 -fopenmp "$here/barrier_latency.cpp" -o "$work/barrier_latency"
   echo "- $("$work/barrier_latency") (tests/bench/barrier_latency.cpp, after the alternated sets)"
+  # The same efficiency with the host's drift cancelled: blocks of 200 steps of the team, of
+  # one thread on each core and of two one-thread engines at once, in turn in one process.
+  if [ -x "$root/build/tests/dragsim_team_efficiency" ] && [ "$(nproc)" -ge 2 ]; then
+    echo "- interleaved in one process (tests/bench/team_efficiency.cpp): $("$root/build/tests/dragsim_team_efficiency" \
+      "$root/scenarios/bench/periodic_lammps.toml" "$pack" "${BENCH_INTERLEAVED_ROUNDS:-40}" 200 | tail -1)"
+  fi
   cores=$(per_core_ratios | tr '\n' ';')
   sizes=$(size_runs | tr '\n' ';')
   /usr/bin/python3 - "$lammps_ns" "$t1" "$t2" "$q" "$fr" "$work" "${thread_ratios[*]}" "${output_ratios[*]}" \

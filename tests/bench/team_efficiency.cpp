@@ -1,0 +1,145 @@
+// The two-thread team's parallel efficiency, measured so that the host's drift cancels:
+// one process holds five engines of the same scene and steps them in turn, in rounds of
+// short blocks (200 steps, 30-60 ms):
+//   1. the team of two threads (pinned to cores 0 and 1);
+//   2. one thread pinned to core 0;
+//   3. one thread pinned to core 1;
+//   4. the ceiling: two one-thread engines at once, one pinned to each core.
+// Each round gives efficiency = (1/T2) / (1/T0 + 1/T1) and ceiling = (1/C0 + 1/C1) /
+// (1/T0 + 1/T1), from blocks a few tens of ms apart. bench.sh's separate runs are seconds
+// apart, and on this VM a vCPU's speed moves by 1.5x over seconds, so their ratios read the
+// host as much as the code.
+// Every block steps as `dragsim run` steps: advances of 100 steps (samples every 10, the
+// contact changes listed) and the stability scan (Simulation::health) after each. The
+// event stream's writing and tracer.csv are left out: they are the same work for any team.
+//   dragsim_team_efficiency SCENARIO.toml [INITIAL|-] [rounds] [steps per block]
+#include <pthread.h>
+#include <sched.h>
+
+#include <omp.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <cstdlib>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "checkpoint/scenario.hpp"
+#include "engine/simulation.hpp"
+#include "tools/src/scene_setup.hpp"
+
+using namespace dragsim;
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+void pin_to(int cpu) {
+  cpu_set_t set;
+  CPU_ZERO(&set);
+  CPU_SET(cpu, &set);
+  if (pthread_setaffinity_np(pthread_self(), sizeof set, &set) != 0) {
+    std::fprintf(stderr, "cannot pin a thread to core %d\n", cpu);
+    std::exit(1);
+  }
+}
+
+// `steps` steps as the run driver takes them; returns the seconds.
+double block(Simulation& sim, long steps, double overlap_limit) {
+  const auto t0 = Clock::now();
+  for (long done = 0; done < steps; done += 100) {
+    sim.advance(std::min(100L, steps - done), StepEnd::complete, 10);
+    if (sim.health(overlap_limit).non_finite_body != StateHealth::kNone) {
+      std::fprintf(stderr, "the scene blew up\n");
+      std::exit(1);
+    }
+  }
+  return std::chrono::duration<double>(Clock::now() - t0).count();
+}
+
+double median(std::vector<double> v) {
+  std::sort(v.begin(), v.end());
+  return v[v.size() / 2];
+}
+double quantile(std::vector<double> v, double q) {
+  std::sort(v.begin(), v.end());
+  return v[static_cast<std::size_t>(q * static_cast<double>(v.size() - 1) + 0.5)];
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  if (argc < 2) {
+    std::fprintf(stderr, "usage: %s SCENARIO.toml [INITIAL|-] [rounds] [steps per block]\n", argv[0]);
+    return 2;
+  }
+  if (std::thread::hardware_concurrency() < 2) {
+    std::fprintf(stderr, "needs two cores\n");
+    return 77;
+  }
+  const Scenario scenario = Scenario::from_file(argv[1]);
+  const std::string initial = argc > 2 && std::string(argv[2]) != "-" ? argv[2] : "";
+  const int rounds = argc > 3 ? std::atoi(argv[3]) : 30;
+  const long steps = argc > 4 ? std::atol(argv[4]) : 200;
+  const SceneSetup setup = build_scene(scenario, initial);
+  const Model model = scenario.model();
+  double small = 1e300;
+  for (std::size_t i = setup.has_tracer ? 1 : 0; i < setup.bodies.size(); ++i)
+    small = std::min(small, 2.0 * setup.bodies.radius[i]);
+  const double limit = 0.5 * small;
+  const double n = static_cast<double>(setup.bodies.size());
+
+  std::vector<Simulation> engines;
+  engines.reserve(5);
+  for (int threads : {2, 1, 1, 1, 1}) engines.emplace_back(model, setup.bodies, setup.has_tracer, threads);
+  for (Simulation& e : engines) e.list_contact_changes(true);
+  Simulation &team = engines[0], &core0 = engines[1], &core1 = engines[2], &both0 = engines[3], &both1 = engines[4];
+  auto pin_team = [] {
+#pragma omp parallel num_threads(2)
+    pin_to(omp_get_thread_num());
+  };
+  // Warm every engine (first rebuilds, the balancer's first windows).
+  pin_team();
+  block(team, 500, limit);
+  pin_to(0);
+  for (int e = 1; e < 5; ++e) block(engines[static_cast<std::size_t>(e)], 200, limit);
+
+  std::vector<double> eff, ceiling, t0s, t1s, t2s;
+  std::printf("round  team ns  core 0 ns  core 1 ns  both ns (0, 1)  efficiency  ceiling\n");
+  for (int r = 0; r < rounds; ++r) {
+    pin_team();  // the main thread back to core 0, libgomp's worker to core 1
+    const double t2 = block(team, steps, limit);
+    pin_to(0);
+    const double t0 = block(core0, steps, limit);
+    pin_to(1);
+    const double t1 = block(core1, steps, limit);
+    double c0 = 0.0, c1 = 0.0;
+    {
+      std::thread other([&] {
+        pin_to(1);
+        c1 = block(both1, steps, limit);
+      });
+      pin_to(0);
+      c0 = block(both0, steps, limit);
+      other.join();
+    }
+    const double sum = 1.0 / t0 + 1.0 / t1;
+    eff.push_back((1.0 / t2) / sum);
+    ceiling.push_back((1.0 / c0 + 1.0 / c1) / sum);
+    const double per = 1e9 / (static_cast<double>(steps) * n);
+    t0s.push_back(t0 * per);
+    t1s.push_back(t1 * per);
+    t2s.push_back(t2 * per);
+    std::printf("%5d  %7.2f  %9.2f  %9.2f  %6.2f %6.2f  %10.3f  %7.3f\n", r, t2 * per, t0 * per, t1 * per, c0 * per, c1 * per,
+                eff.back(), ceiling.back());
+  }
+  std::vector<double> over;
+  for (std::size_t r = 0; r < eff.size(); ++r) over.push_back(eff[r] / ceiling[r]);
+  std::printf("efficiency median %.3f (quartiles %.3f-%.3f) of %d rounds of %ld steps; ceiling median %.3f; "
+              "efficiency over the ceiling median %.3f; ns medians: team %.2f, core 0 %.2f, core 1 %.2f\n",
+              median(eff), quantile(eff, 0.25), quantile(eff, 0.75), rounds, steps, median(ceiling), median(over),
+              median(t2s), median(t0s), median(t1s));
+  return 0;
+}
