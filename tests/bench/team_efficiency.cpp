@@ -9,6 +9,9 @@
 // (1/T0 + 1/T1), from blocks a few tens of ms apart. bench.sh's separate runs are seconds
 // apart, and on this VM a vCPU's speed moves by 1.5x over seconds, so their ratios read the
 // host as much as the code.
+// Each round also times a spun two-thread barrier between the pinned threads: on this VM
+// its round trip moves with where the host puts the two vCPUs (about 0.03 us near, 0.16 us
+// far), and the team's efficiency moves with it (tests/bench/profile.md).
 // Every block steps as `dragsim run` steps: advances of 100 steps (samples every 10, the
 // contact changes listed) and the stability scan (Simulation::health) after each. The
 // event stream's writing and tracer.csv are left out: they are the same work for any team.
@@ -19,6 +22,7 @@
 #include <omp.h>
 
 #include <algorithm>
+#include <atomic>
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
@@ -57,6 +61,32 @@ double block(Simulation& sim, long steps, double overlap_limit) {
     }
   }
   return std::chrono::duration<double>(Clock::now() - t0).count();
+}
+
+// The round trip of a barrier spun on by the two pinned team threads, in us (as
+// tests/bench/barrier_latency.cpp and engine/team_barrier.hpp spin).
+double barrier_round_trip_us() {
+  const int n = 20000;
+  std::atomic<int> count{0}, sense{0};
+  double seconds = 0.0;
+#pragma omp parallel num_threads(2)
+  {
+    pin_to(omp_get_thread_num());
+#pragma omp barrier
+    const auto t0 = Clock::now();
+    int local = 0;
+    for (int i = 0; i < n; ++i) {
+      local ^= 1;
+      if (count.fetch_add(1, std::memory_order_acq_rel) == 1) {
+        count.store(0, std::memory_order_relaxed);
+        sense.store(local, std::memory_order_release);
+      } else {
+        while (sense.load(std::memory_order_acquire) != local) __builtin_ia32_pause();
+      }
+    }
+    if (omp_get_thread_num() == 0) seconds = std::chrono::duration<double>(Clock::now() - t0).count();
+  }
+  return 1e6 * seconds / n;
 }
 
 double median(std::vector<double> v) {
@@ -106,10 +136,10 @@ int main(int argc, char** argv) {
   pin_to(0);
   for (int e = 1; e < 5; ++e) block(engines[static_cast<std::size_t>(e)], 200, limit);
 
-  std::vector<double> eff, ceiling, t0s, t1s, t2s;
-  std::printf("round  team ns  core 0 ns  core 1 ns  both ns (0, 1)  efficiency  ceiling\n");
+  std::vector<double> eff, ceiling, t0s, t1s, t2s, trips;
+  std::printf("round  team ns  core 0 ns  core 1 ns  both ns (0, 1)  efficiency  ceiling  barrier us\n");
   for (int r = 0; r < rounds; ++r) {
-    pin_team();  // the main thread back to core 0, libgomp's worker to core 1
+    const double trip = barrier_round_trip_us();  // pins the main thread to core 0, libgomp's worker to core 1
     const double t2 = block(team, steps, limit);
     pin_to(0);
     const double t0 = block(core0, steps, limit);
@@ -132,14 +162,17 @@ int main(int argc, char** argv) {
     t0s.push_back(t0 * per);
     t1s.push_back(t1 * per);
     t2s.push_back(t2 * per);
-    std::printf("%5d  %7.2f  %9.2f  %9.2f  %6.2f %6.2f  %10.3f  %7.3f\n", r, t2 * per, t0 * per, t1 * per, c0 * per, c1 * per,
-                eff.back(), ceiling.back());
+    trips.push_back(trip);
+    std::printf("%5d  %7.2f  %9.2f  %9.2f  %6.2f %6.2f  %10.3f  %7.3f  %10.3f\n", r, t2 * per, t0 * per, t1 * per, c0 * per,
+                c1 * per, eff.back(), ceiling.back(), trip);
   }
+
   std::vector<double> over;
   for (std::size_t r = 0; r < eff.size(); ++r) over.push_back(eff[r] / ceiling[r]);
   std::printf("efficiency median %.3f (quartiles %.3f-%.3f) of %d rounds of %ld steps; ceiling median %.3f; "
-              "efficiency over the ceiling median %.3f; ns medians: team %.2f, core 0 %.2f, core 1 %.2f\n",
+              "efficiency over the ceiling median %.3f; ns medians: team %.2f, core 0 %.2f, core 1 %.2f; "
+              "barrier round trip median %.3f us\n",
               median(eff), quantile(eff, 0.25), quantile(eff, 0.75), rounds, steps, median(ceiling), median(over),
-              median(t2s), median(t0s), median(t1s));
+              median(t2s), median(t0s), median(t1s), median(trips));
   return 0;
 }
