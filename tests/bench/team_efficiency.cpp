@@ -15,7 +15,7 @@
 // Every block steps as `dragsim run` steps: advances of 100 steps (samples every 10, the
 // contact changes listed) and the stability scan (Simulation::health) after each. The
 // event stream's writing and tracer.csv are left out: they are the same work for any team.
-//   dragsim_team_efficiency SCENARIO.toml [INITIAL|-] [rounds] [steps per block]
+//   [DRAGSIM_TEAM_B=pass_chunk=N|pair_kernel=NAME] dragsim_team_efficiency SCENARIO.toml [INITIAL|-] [rounds] [steps per block]
 #include <pthread.h>
 #include <sched.h>
 
@@ -122,8 +122,27 @@ int main(int argc, char** argv) {
   const double n = static_cast<double>(setup.bodies.size());
 
   std::vector<Simulation> engines;
-  engines.reserve(5);
-  for (int threads : {2, 1, 1, 1, 1}) engines.emplace_back(model, setup.bodies, setup.has_tracer, threads);
+  // DRAGSIM_TEAM_B=pass_chunk=N or pair_kernel=NAME adds a second team with that setting,
+  // stepped beside the first in every round (in turn first and second): an A/B in the same
+  // minutes. Two instances of one engine differ by about 2% in speed (where their arrays
+  // lie), so the two teams swap roles every other round.
+  const char* variant = std::getenv("DRAGSIM_TEAM_B");
+  const bool with_b = variant != nullptr;
+  const std::string b_setting = with_b ? variant : "";
+  const std::string b_key = b_setting.substr(0, b_setting.find('=')),
+                    b_value = b_setting.find('=') == std::string::npos ? "" : b_setting.substr(b_setting.find('=') + 1);
+  if (with_b && !((b_key == "pass_chunk" && std::atol(b_value.c_str()) > 0) || (b_key == "pair_kernel" && !b_value.empty()))) {
+    std::fprintf(stderr, "DRAGSIM_TEAM_B: '%s' is not pass_chunk=BLOCKS or pair_kernel=scalar|avx2|avx512\n", variant);
+    return 2;
+  }
+  auto set_variant = [&](Simulation& e, bool on) {
+    if (b_key == "pass_chunk") e.set_pass_chunk(on ? std::atol(b_value.c_str()) : Simulation::kDefaultPassChunkBlocks);
+    if (b_key == "pair_kernel") e.set_pair_kernel(on ? parse_pair_kernel(b_value.c_str()) : PairKernel::automatic);
+  };
+  engines.reserve(6);
+  for (int threads : {2, 1, 1, 1, 1, 2}) engines.emplace_back(model, setup.bodies, setup.has_tracer, threads);
+  Simulation& other_team = engines[5];
+  std::vector<double> eff_b;
   for (Simulation& e : engines) e.list_contact_changes(true);
   Simulation &team = engines[0], &core0 = engines[1], &core1 = engines[2], &both0 = engines[3], &both1 = engines[4];
   auto pin_team = [] {
@@ -133,6 +152,7 @@ int main(int argc, char** argv) {
   // Warm every engine (first rebuilds, the balancer's first windows).
   pin_team();
   block(team, 500, limit);
+  if (with_b) block(other_team, 500, limit);
   pin_to(0);
   for (int e = 1; e < 5; ++e) block(engines[static_cast<std::size_t>(e)], 200, limit);
 
@@ -140,7 +160,16 @@ int main(int argc, char** argv) {
   std::printf("round  team ns  core 0 ns  core 1 ns  both ns (0, 1)  efficiency  ceiling  barrier us\n");
   for (int r = 0; r < rounds; ++r) {
     const double trip = barrier_round_trip_us();  // pins the main thread to core 0, libgomp's worker to core 1
-    const double t2 = block(team, steps, limit);
+    const bool swap = with_b && (r / 2) % 2 == 1, b_first = with_b && r % 2 == 1;
+    Simulation& a = swap ? other_team : team;
+    Simulation& b = swap ? team : other_team;
+    if (with_b) {
+      set_variant(a, false);
+      set_variant(b, true);
+    }
+    double t2b = b_first ? block(b, steps, limit) : 0.0;
+    const double t2 = block(a, steps, limit);
+    if (with_b && !b_first) t2b = block(b, steps, limit);
     pin_to(0);
     const double t0 = block(core0, steps, limit);
     pin_to(1);
@@ -157,14 +186,17 @@ int main(int argc, char** argv) {
     }
     const double sum = 1.0 / t0 + 1.0 / t1;
     eff.push_back((1.0 / t2) / sum);
+    if (with_b) eff_b.push_back((1.0 / t2b) / sum);
     ceiling.push_back((1.0 / c0 + 1.0 / c1) / sum);
     const double per = 1e9 / (static_cast<double>(steps) * n);
     t0s.push_back(t0 * per);
     t1s.push_back(t1 * per);
     t2s.push_back(t2 * per);
     trips.push_back(trip);
-    std::printf("%5d  %7.2f  %9.2f  %9.2f  %6.2f %6.2f  %10.3f  %7.3f  %10.3f\n", r, t2 * per, t0 * per, t1 * per, c0 * per,
+    std::printf("%5d  %7.2f  %9.2f  %9.2f  %6.2f %6.2f  %10.3f  %7.3f  %10.3f", r, t2 * per, t0 * per, t1 * per, c0 * per,
                 c1 * per, eff.back(), ceiling.back(), trip);
+    if (with_b) std::printf("  B %.3f", eff_b.back());
+    std::printf("\n");
   }
 
   std::vector<double> over;
@@ -174,5 +206,11 @@ int main(int argc, char** argv) {
               "barrier round trip median %.3f us\n",
               median(eff), quantile(eff, 0.25), quantile(eff, 0.75), rounds, steps, median(ceiling), median(over),
               median(t2s), median(t0s), median(t1s), median(trips));
+  if (with_b) {
+    std::vector<double> ratio;
+    for (std::size_t r = 0; r < eff.size(); ++r) ratio.push_back(eff[r] / eff_b[r]);
+    std::printf("B (%s): efficiency median %.3f; the team over B, per round: median %.3f (quartiles %.3f-%.3f)\n", variant,
+                median(eff_b), median(ratio), quantile(ratio, 0.25), quantile(ratio, 0.75));
+  }
   return 0;
 }
