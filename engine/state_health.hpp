@@ -1,7 +1,7 @@
 #pragma once
 // What a run checks of the state every 100 steps (tools/src/run_driver.cpp): whether it
 // has blown up. Simulation::health() scans it with the thread team, each thread its own
-// shares, so the check costs two threads half of what it costs one.
+// shares, while a serial scan would keep the other threads waiting.
 #include <cstdint>
 #include <limits>
 

@@ -368,8 +368,8 @@ int drive_run_logged(Simulation& sim, const Scenario& scenario, const RunDirecto
   const long first = sim.step_count();
   Progress progress(first, target, !options.quiet);
   const long sample_every = scenario.integer("output.sample_every");
-  // O(N + pairs) once in 100 steps, by the thread team (engine/state_health.hpp): 0.12 ms at
-  // 15k on one thread, 0.07 ms on two, about 0.7% of the steps between.
+  // O(N + pairs) once in 100 steps, by the thread team (engine/state_health.hpp): at 15k,
+  // 0.12-0.14 ms on one thread and 0.09-0.10 ms on two (a slow host), under 1% of the steps.
   const long stability_every = 100;
   const long checkpoint_every = scenario.integer("output.checkpoint_every");
   double window_v = 0.0, window_f = 0.0;
