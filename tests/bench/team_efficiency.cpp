@@ -26,6 +26,7 @@
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
+#include <exception>
 #include <string>
 #include <thread>
 #include <vector>
@@ -113,6 +114,10 @@ int main(int argc, char** argv) {
   const std::string initial = argc > 2 && std::string(argv[2]) != "-" ? argv[2] : "";
   const int rounds = argc > 3 ? std::atoi(argv[3]) : 30;
   const long steps = argc > 4 ? std::atol(argv[4]) : 200;
+  if (rounds < 1 || steps < 1) {
+    std::fprintf(stderr, "rounds and steps per block must be at least 1\n");
+    return 2;
+  }
   const SceneSetup setup = build_scene(scenario, initial);
   const Model model = scenario.model();
   double small = 1e300;
@@ -131,7 +136,15 @@ int main(int argc, char** argv) {
   const std::string b_setting = with_b ? variant : "";
   const std::string b_key = b_setting.substr(0, b_setting.find('=')),
                     b_value = b_setting.find('=') == std::string::npos ? "" : b_setting.substr(b_setting.find('=') + 1);
-  if (with_b && !((b_key == "pass_chunk" && std::atol(b_value.c_str()) > 0) || (b_key == "pair_kernel" && !b_value.empty()))) {
+  auto known_kernel = [](const std::string& name) {
+    try {
+      (void)parse_pair_kernel(name.c_str());
+      return true;
+    } catch (const std::exception&) {
+      return false;
+    }
+  };
+  if (with_b && !((b_key == "pass_chunk" && std::atol(b_value.c_str()) > 0) || (b_key == "pair_kernel" && known_kernel(b_value)))) {
     std::fprintf(stderr, "DRAGSIM_TEAM_B: '%s' is not pass_chunk=BLOCKS or pair_kernel=scalar|avx2|avx512\n", variant);
     return 2;
   }
