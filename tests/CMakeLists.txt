@@ -42,6 +42,8 @@ add_executable(dragsim_step_profile ${CMAKE_CURRENT_SOURCE_DIR}/bench/step_profi
 target_link_libraries(dragsim_step_profile PRIVATE dragsim_app)
 add_executable(dragsim_team_efficiency ${CMAKE_CURRENT_SOURCE_DIR}/bench/team_efficiency.cpp)
 target_link_libraries(dragsim_team_efficiency PRIVATE dragsim_app)
+add_executable(dragsim_size_ratio ${CMAKE_CURRENT_SOURCE_DIR}/bench/size_ratio.cpp)
+target_link_libraries(dragsim_size_ratio PRIVATE dragsim_app)
 
 # A sweep through a real single-node Slurm (root, slurm-wlm and munge, which tools/setup.sh
 # installs); skipped with a notice (exit 77) only when not root, failed when Slurm is broken.
