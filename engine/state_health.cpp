@@ -77,8 +77,13 @@ StateHealth Simulation::health(double overlap_limit) const {
   }
   h.fastest_speed = std::sqrt(fastest2);
   if (suspect && h.non_finite_body == StateHealth::kNone) {
-    h.largest_overlap = largest_overlap(&h.overlap_body);
-    h.overlap_exceeded = h.largest_overlap > overlap_limit;
+    std::uint32_t body = 0;
+    const double worst = largest_overlap(&body);
+    if (worst > overlap_limit) {  // a suspect may be just within the limit
+      h.overlap_exceeded = true;
+      h.largest_overlap = worst;
+      h.overlap_body = body;
+    }
   }
   return h;
 }

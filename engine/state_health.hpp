@@ -12,11 +12,11 @@ struct StateHealth {
   // The lowest id whose x + y + vx + vy + omega is not finite (a NaN, an infinity, or a sum
   // that overflows), or kNone.
   std::uint32_t non_finite_body = kNone;
-  // The largest speed |v| among the finite bodies, and the lowest id that has it.
+  // The largest speed |v|, and the lowest id that has it (only when all are finite).
   double fastest_speed = 0.0;
   std::uint32_t fastest_body = 0;
-  // Whether largest_overlap() exceeds the limit asked for; when it does, that overlap and
-  // its body (as largest_overlap() gives them).
+  // Whether largest_overlap() exceeds the limit asked for; only when it does, that overlap
+  // and its body (as largest_overlap() gives them), 0 otherwise.
   bool overlap_exceeded = false;
   double largest_overlap = 0.0;
   std::uint32_t overlap_body = 0;

@@ -23,6 +23,10 @@ add_test(NAME SmallerOpenMPTeamIsBitwiseOneThread
   COMMAND dragsim_tests --gtest_filter=Determinism.ThreeThreadsOnAnOpenMPTeamOfTwoAreOneThreadsBits)
 set_tests_properties(SmallerOpenMPTeamIsBitwiseOneThread PROPERTIES TIMEOUT 600
   ENVIRONMENT "OMP_THREAD_LIMIT=2;OMP_WAIT_POLICY=PASSIVE;DRAGSIM_EXPECT_TEAM_OF_TWO=1")
+# The stability scan on such a team: its 3-thread engines get 2 threads and equal shares.
+add_test(NAME StateHealthOnASmallerOpenMPTeam COMMAND dragsim_tests --gtest_filter=StateHealth.*)
+set_tests_properties(StateHealthOnASmallerOpenMPTeam PROPERTIES TIMEOUT 300
+  ENVIRONMENT "OMP_THREAD_LIMIT=2;OMP_WAIT_POLICY=PASSIVE")
 
 # Slow suites (full 210 x 105 box): label "slow"; `tools/test.sh --slow` runs them.
 file(GLOB SLOW_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/slow/test_*.cpp)

@@ -96,6 +96,14 @@ TEST(StateHealth, AHealthyStateReadsAsTheOneThreadScanReadsIt) {
     bool tracer = false;
     const EngineState state = stepped_state(y, model, tracer);
     expect_health_everywhere(model, state, tracer, 0.5, std::string(y) + ", limit 0.5 d");
+    // Just over the largest overlap some pairs are suspects, yet nothing is reported.
+    {
+      const Simulation one = Simulation::restore(model, state, tracer, 1);
+      const StateHealth h = one.health(one.largest_overlap() * (1 + 1e-12));
+      EXPECT_FALSE(h.overlap_exceeded);
+      EXPECT_EQ(h.largest_overlap, 0.0);
+      EXPECT_EQ(h.overlap_body, 0u);
+    }
     // A limit under the scene's own overlaps: the overlap is measured and exceeded.
     const Simulation one = Simulation::restore(model, state, tracer, 1);
     const double worst = one.largest_overlap();
@@ -126,6 +134,9 @@ TEST(StateHealth, TheOverlapTestFlipsAtTheLargestOverlapToTheUlp) {
       EXPECT_FALSE(sim.health(worst).overlap_exceeded) << y << ", " << threads << " threads";
       EXPECT_FALSE(sim.health(above).overlap_exceeded) << y << ", " << threads << " threads";
     }
+    // One contact alone over the limit: every share must scan its pairs, wherever they are cut.
+    expect_health_everywhere(model, state, tracer, below, std::string(y) + ", one ulp under the largest overlap");
+    expect_health_everywhere(model, state, tracer, worst, std::string(y) + ", at the largest overlap");
   }
 }
 
@@ -141,7 +152,9 @@ TEST(StateHealth, TheSuspectTestMissesNoPairOverTheLimit) {
   for (int k = 0; k < 1000000; ++k) {
     const double r_sum = 0.5 + 5.5 * uniform();      // two small grains to a grain and a D = 10 tracer
     const double d = r_sum * (1.0 - 0.6 * uniform());  // overlaps up to 0.6 r_sum
-    const double d2 = d * d;
+    const double angle = 6.283185307179586 * uniform();
+    const double dx = d * std::cos(angle), dy = d * std::sin(angle);
+    const double d2 = dx * dx + dy * dy;  // as the scan computes it: sqrt(d2) rounds
     const double overlap = r_sum - std::sqrt(d2);
     if (!(overlap > 0.0)) continue;
     for (const double limit : {std::nextafter(overlap, 0.0), overlap, std::nextafter(overlap, 1.0), 0.5 * overlap}) {
@@ -161,20 +174,31 @@ TEST(StateHealth, TheSuspectTestMissesNoPairOverTheLimit) {
   EXPECT_TRUE(overlap_may_exceed(1.0, 0.16, 0.5));   // overlap 0.6
 }
 
-// A wall overlap over the limit is found too (walls only): a grain pushed into the floor.
+// A wall overlap over the limit is found too (walls only): the lowest grain pushed 0.1 r
+// further into the floor than half its radius allows. Moving it straight down parts it
+// from its neighbours, so the wall alone exceeds the limit.
 TEST(StateHealth, AGrainPushedIntoTheFloorExceedsTheLimit) {
   Model model;
   bool tracer = false;
   EngineState state = stepped_state("walls", model, tracer);
-  const std::size_t grain = state.bodies.size() - 5;
-  state.bodies.y[grain] = 0.2 * state.bodies.radius[grain];  // overlaps the floor by 0.8 r
-  // Its springs belong to pairs that the move takes apart.
+  std::size_t grain = tracer ? 1 : 0;
+  for (std::size_t i = grain; i < state.bodies.size(); ++i)
+    if (state.bodies.y[i] - state.bodies.radius[i] < state.bodies.y[grain] - state.bodies.radius[grain]) grain = i;
+  const double r = state.bodies.radius[grain];
+  const double limit = 0.5 * r;
+  {
+    const Simulation before = Simulation::restore(model, state, tracer, 1);
+    ASSERT_LT(before.largest_overlap(), 0.5 * limit) << "the scene's own overlaps must be well under the limit";
+  }
+  state.bodies.y[grain] = 0.4 * r;  // overlaps the floor by 0.6 r
+  // Its springs may belong to pairs that the move takes apart.
   std::erase_if(state.springs, [&](const TangentialSpring& t) { return t.first == grain || t.second == grain; });
   const Simulation sim = Simulation::restore(model, state, tracer, 2);
-  const StateHealth h = sim.health(0.5 * state.bodies.radius[grain]);
+  const StateHealth h = sim.health(limit);
   EXPECT_TRUE(h.overlap_exceeded);
-  EXPECT_GE(h.largest_overlap, 0.8 * state.bodies.radius[grain] * (1 - 1e-12));
-  expect_health_everywhere(model, state, tracer, 0.5 * state.bodies.radius[grain], "a grain in the floor");
+  EXPECT_EQ(h.overlap_body, grain);
+  EXPECT_EQ(h.largest_overlap, r - state.bodies.y[grain]);  // the wall's overlap, as largest_overlap computes it
+  expect_health_everywhere(model, state, tracer, limit, "a grain in the floor");
 }
 
 // Non-finite values: the lowest such id, wherever the shares cut; an overflowing sum of

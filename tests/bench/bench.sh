@@ -185,7 +185,7 @@ out="$here/results/$(date -u +%Y-%m-%dT%H%MZ).md"
   # block of each in turn (size_runs' runs are minutes apart).
   if [ -x "$root/build/tests/dragsim_size_ratio" ]; then
     echo "- 971k / 15k interleaved in one process (tests/bench/size_ratio.cpp): $("$root/build/tests/dragsim_size_ratio" \
-      "$root/scenarios/bench/periodic_lammps.toml" "$pack" "$work/tile_64.data" $((210 * 64)) "${BENCH_SIZE_ROUNDS:-30}" 300 5 | tail -1)"
+      "$root/scenarios/bench/periodic_lammps.toml" "$pack" "$work/tile_64.data" $((210 * 64)) "${BENCH_SIZE_ROUNDS:-20}" 300 100 | tail -1)"
   fi
   /usr/bin/python3 - "$lammps_ns" "$t1" "$t2" "$q" "$fr" "$work" "${thread_ratios[*]}" "${output_ratios[*]}" \
     "${efficiencies[*]:-}" "$cores" "$sizes" "${ceilings[*]:-}" <<'PY'

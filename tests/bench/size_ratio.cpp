@@ -1,10 +1,11 @@
 // The cost per particle-step at a large N over the cost at a small N, measured so that the
 // host's drift cancels: one process holds both engines and steps them in turn, in rounds
-// of a block each (about 0.1 s), one thread pinned to a core. bench.sh's runs of each size
+// of a block each (0.1 s and 1-1.5 s), one thread pinned to a core. bench.sh's runs of each size
 // are minutes apart, and on this VM that alone moved the 971k / 15k ratio from 0.94 to 1.12
 // on one morning (results/2026-12-22T0127Z.md and T0142Z.md).
-// Each block is one advance with samples every 10 steps, as `dragsim run` steps between its
-// stops; no output.
+// Each block is advances of 100 steps with samples every 10, as `dragsim run` steps
+// between its stability checks (each advance starts with a pass over the bodies of its
+// own, so both sizes must pay it as often); no output.
 //   dragsim_size_ratio SCENARIO.toml SMALL.data BIG.data BIG_LX [rounds] [small steps] [big steps] [core]
 #include <pthread.h>
 #include <sched.h>
@@ -27,7 +28,7 @@ namespace {
 
 double seconds_for(Simulation& sim, long steps) {
   const auto t0 = std::chrono::steady_clock::now();
-  sim.advance(steps, StepEnd::complete, 10);
+  for (long done = 0; done < steps; done += 100) sim.advance(std::min(100L, steps - done), StepEnd::complete, 10);
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 }
 
@@ -46,7 +47,7 @@ int main(int argc, char** argv) try {
   }
   const int rounds = argc > 5 ? std::atoi(argv[5]) : 20;
   const long small_steps = argc > 6 ? std::atol(argv[6]) : 300;
-  const long big_steps = argc > 7 ? std::atol(argv[7]) : 10;
+  const long big_steps = argc > 7 ? std::atol(argv[7]) : 100;
   const int core = argc > 8 ? std::atoi(argv[8]) : 0;
   if (rounds < 1 || small_steps < 1 || big_steps < 1) {
     std::fprintf(stderr, "rounds and steps must be at least 1\n");
@@ -68,7 +69,7 @@ int main(int argc, char** argv) try {
   Simulation big(big_scene.model(), std::move(big_setup.bodies), big_setup.has_tracer, 1);
   const double n_small = static_cast<double>(small.bodies().size()), n_big = static_cast<double>(big.bodies().size());
   seconds_for(small, 100);  // first rebuilds, warm pages
-  seconds_for(big, 10);
+  seconds_for(big, 100);
 
   std::vector<double> ratio, ns_small, ns_big;
   std::printf("round  %.0f ns  %.0f ns  ratio\n", n_small, n_big);

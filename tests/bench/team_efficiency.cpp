@@ -9,6 +9,9 @@
 // (1/T0 + 1/T1), from blocks a few tens of ms apart. bench.sh's separate runs are seconds
 // apart, and on this VM a vCPU's speed moves by 1.5x over seconds, so their ratios read the
 // host as much as the code.
+// Known biases, each small: after a team block libgomp's worker spins a while on core 1
+// (so core 0's block comes next); in the ceiling's block the engine that ends first leaves
+// the other alone for its tail; pair_kernel=avx512 is the automatic kernel on this CPU.
 // Each round also times a spun two-thread barrier between the pinned threads: on this VM
 // its round trip moves with where the host puts the two vCPUs (about 0.03 us near, 0.16 us
 // far), and the team's efficiency moves with it (tests/bench/profile.md).
@@ -82,7 +85,11 @@ double barrier_round_trip_us() {
         count.store(0, std::memory_order_relaxed);
         sense.store(local, std::memory_order_release);
       } else {
-        while (sense.load(std::memory_order_acquire) != local) __builtin_ia32_pause();
+        while (sense.load(std::memory_order_acquire) != local) {
+#if defined(__x86_64__) || defined(__i386__)
+          __builtin_ia32_pause();
+#endif
+        }
       }
     }
     if (omp_get_thread_num() == 0) seconds = std::chrono::duration<double>(Clock::now() - t0).count();
@@ -101,7 +108,7 @@ double quantile(std::vector<double> v, double q) {
 
 }  // namespace
 
-int main(int argc, char** argv) {
+int main(int argc, char** argv) try {
   if (argc < 2) {
     std::fprintf(stderr, "usage: %s SCENARIO.toml [INITIAL|-] [rounds] [steps per block]\n", argv[0]);
     return 2;
@@ -167,7 +174,7 @@ int main(int argc, char** argv) {
   block(team, 500, limit);
   if (with_b) block(other_team, 500, limit);
   pin_to(0);
-  for (int e = 1; e < 5; ++e) block(engines[static_cast<std::size_t>(e)], 200, limit);
+  for (int e = 1; e < 5; ++e) block(engines[static_cast<std::size_t>(e)], 500, limit);
 
   std::vector<double> eff, ceiling, t0s, t1s, t2s, trips;
   std::printf("round  team ns  core 0 ns  core 1 ns  both ns (0, 1)  efficiency  ceiling  barrier us\n");
@@ -226,4 +233,7 @@ int main(int argc, char** argv) {
                 median(eff_b), median(ratio), quantile(ratio, 0.25), quantile(ratio, 0.75));
   }
   return 0;
+} catch (const std::exception& e) {
+  std::fprintf(stderr, "dragsim_team_efficiency: %s\n", e.what());
+  return 1;
 }
