@@ -9,6 +9,8 @@
 #include <chrono>
 #include <cstdio>
 
+#include "spun_barrier.hpp"
+
 int main() {
   const int n = 200000;
   auto t0 = std::chrono::steady_clock::now();
@@ -21,18 +23,7 @@ int main() {
   std::atomic<int> count{0}, sense{0};
   t0 = std::chrono::steady_clock::now();
 #pragma omp parallel num_threads(2)
-  {
-    int local = 0;
-    for (int i = 0; i < n; ++i) {
-      local ^= 1;
-      if (count.fetch_add(1, std::memory_order_acq_rel) == 1) {
-        count.store(0, std::memory_order_relaxed);
-        sense.store(local, std::memory_order_release);
-      } else {
-        while (sense.load(std::memory_order_acquire) != local) __builtin_ia32_pause();
-      }
-    }
-  }
+  spun_barriers(n, count, sense);
   t1 = std::chrono::steady_clock::now();
   const double spin = std::chrono::duration<double>(t1 - t0).count() / n * 1e6;
   std::printf("barrier round trip, two threads: spun %.3f us, libgomp %.3f us\n", spin, gomp);

@@ -35,6 +35,7 @@
 #include <vector>
 
 #include "checkpoint/scenario.hpp"
+#include "tests/bench/spun_barrier.hpp"
 #include "engine/simulation.hpp"
 #include "tools/src/scene_setup.hpp"
 
@@ -78,20 +79,7 @@ double barrier_round_trip_us() {
     pin_to(omp_get_thread_num());
 #pragma omp barrier
     const auto t0 = Clock::now();
-    int local = 0;
-    for (int i = 0; i < n; ++i) {
-      local ^= 1;
-      if (count.fetch_add(1, std::memory_order_acq_rel) == 1) {
-        count.store(0, std::memory_order_relaxed);
-        sense.store(local, std::memory_order_release);
-      } else {
-        while (sense.load(std::memory_order_acquire) != local) {
-#if defined(__x86_64__) || defined(__i386__)
-          __builtin_ia32_pause();
-#endif
-        }
-      }
-    }
+    spun_barriers(n, count, sense);
     if (omp_get_thread_num() == 0) seconds = std::chrono::duration<double>(Clock::now() - t0).count();
   }
   return 1e6 * seconds / n;
