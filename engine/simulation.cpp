@@ -1105,7 +1105,7 @@ double Simulation::largest_overlap(std::uint32_t* body) const {
   }
   if (model_.has_walls())
     for (std::uint32_t i = 0; i < b.size(); ++i) {
-      const double overlap = std::max(b.radius[i] - b.y[i], b.y[i] + b.radius[i] - model_.box_y);
+      const double overlap = wall_overlap(i);
       if (overlap > worst) {
         worst = overlap;
         where = i;

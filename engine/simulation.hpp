@@ -1,6 +1,7 @@
 // The DEM engine: bodies, contacts and a velocity Verlet step, in a fixed order that does
 // not depend on the thread count. Knows nothing about files. See MODEL.md for the physics.
 #pragma once
+#include <algorithm>
 #include <cstdint>
 #include <limits>
 #include <utility>
@@ -211,6 +212,11 @@ class Simulation {
   // skin can be chosen from how far; otherwise (a new or restored engine) run.skin.
   void rebuild_contacts(bool after_drift);
   double largest_squared_drift(long begin, long end) const;
+  // Body i's overlap with the nearer wall (negative when apart): largest_overlap() and
+  // health() must compare the same value.
+  double wall_overlap(std::size_t i) const {
+    return std::max(bodies_.radius[i] - bodies_.y[i], bodies_.y[i] + bodies_.radius[i] - model_.box_y);
+  }
   void sum_grain_momentum();
 
   // What a force pass does for each body after its forces (advance()).

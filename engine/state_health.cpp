@@ -3,7 +3,6 @@
 
 #include <omp.h>
 
-#include <algorithm>
 #include <cmath>
 #include <stdexcept>
 #include <vector>
@@ -39,7 +38,7 @@ StateHealth Simulation::health(double overlap_limit) const {
         part.fastest_speed2 = speed2;
         part.fastest_body = static_cast<std::uint32_t>(i);
       }
-      if (walls) part.overlap_suspect |= std::max(b.radius[k] - b.y[k], b.y[k] + b.radius[k] - model_.box_y) > overlap_limit;
+      if (walls) part.overlap_suspect |= wall_overlap(k) > overlap_limit;  // exact, as largest_overlap()
     }
     // Suspects only: largest_overlap() measures them as it always does.
     const long first = first_pair_of(pairs.begin), last = first_pair_of(pairs.end, first);
