@@ -20,6 +20,7 @@
 
 #include "checkpoint/scenario.hpp"
 #include "engine/simulation.hpp"
+#include "tests/bench/quantile.hpp"
 #include "tools/src/scene_setup.hpp"
 
 using namespace dragsim;
@@ -30,11 +31,6 @@ double seconds_for(Simulation& sim, long steps) {
   const auto t0 = std::chrono::steady_clock::now();
   for (long done = 0; done < steps; done += 100) sim.advance(std::min(100L, steps - done), StepEnd::complete, 10);
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-}
-
-double quantile(std::vector<double> v, double q) {
-  std::sort(v.begin(), v.end());
-  return v[static_cast<std::size_t>(q * static_cast<double>(v.size() - 1) + 0.5)];
 }
 
 }  // namespace
@@ -90,8 +86,8 @@ int main(int argc, char** argv) try {
   }
   std::printf("%.0f over %.0f grains, per particle-step: median %.3f (quartiles %.3f-%.3f) of %d rounds on core %d; "
               "ns medians %.2f and %.2f\n",
-              n_big, n_small, quantile(ratio, 0.5), quantile(ratio, 0.25), quantile(ratio, 0.75), rounds, core,
-              quantile(ns_small, 0.5), quantile(ns_big, 0.5));
+              n_big, n_small, median(ratio), quantile(ratio, 0.25), quantile(ratio, 0.75), rounds, core,
+              median(ns_small), median(ns_big));
   return 0;
 } catch (const std::exception& e) {
   std::fprintf(stderr, "dragsim_size_ratio: %s\n", e.what());

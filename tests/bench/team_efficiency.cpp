@@ -35,8 +35,9 @@
 #include <vector>
 
 #include "checkpoint/scenario.hpp"
-#include "tests/bench/spun_barrier.hpp"
 #include "engine/simulation.hpp"
+#include "tests/bench/quantile.hpp"
+#include "tests/bench/spun_barrier.hpp"
 #include "tools/src/scene_setup.hpp"
 
 using namespace dragsim;
@@ -85,14 +86,6 @@ double barrier_round_trip_us() {
   return 1e6 * seconds / n;
 }
 
-double median(std::vector<double> v) {
-  std::sort(v.begin(), v.end());
-  return v[v.size() / 2];
-}
-double quantile(std::vector<double> v, double q) {
-  std::sort(v.begin(), v.end());
-  return v[static_cast<std::size_t>(q * static_cast<double>(v.size() - 1) + 0.5)];
-}
 
 }  // namespace
 
