@@ -3,9 +3,10 @@
 // libgomp's barrier wakes its waiters with a futex call every time, whether any thread
 // sleeps or not: 1.1-1.2 us per barrier on this project's virtual machine, against about
 // 0.04 us for a counter and a generation spun on (tests/bench/profile.md), and each step
-// of a team has one (its rebuild vote). Here the last thread to arrive bumps the generation; the others spin on it
-// for a while and only then sleep on it (std::atomic::wait, a futex), and the wake-up is a
-// system call only when some thread does sleep. The acquire and release orders make every
+// of a team has one (its rebuild vote). Here the last thread to arrive bumps the
+// generation; the others spin on it for a while and only then sleep on it
+// (std::atomic::wait, a futex), and the wake-up is a system call only when some thread
+// does sleep. The acquire and release orders make every
 // thread's writes before the barrier visible to every thread after it, as an OpenMP
 // barrier's flush does.
 #pragma once

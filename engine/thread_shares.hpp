@@ -3,11 +3,12 @@
 // Thread t owns the bodies of blocks [cut[t], cut[t + 1]), blocks of kSumBlock bodies
 // (the engine balances its bodies' shares on each thread's busy time over the whole step,
 // and the pair forces, by first body, follow the same cuts), so that its bodies, their
-// pairs and their buffers stay in its core's cache. The bits never depend on where the cuts lie:
-// every per-body and per-pair operation is computed alone, and the sums are taken per block
-// and added in block order. So the cuts may move. With balancing on, each thread's busy
-// time (its time in the phase, barrier waits left out) is summed over a window of steps,
-// and the cuts move half way towards shares that would have made the busy times equal.
+// pairs and their buffers stay in its core's cache. The bits never depend on where the
+// cuts lie: every per-body and per-pair operation is computed alone, and the sums are taken
+// per block and added in block order. So the cuts may move. With balancing on, each
+// thread's busy time (its time in the step, its waits left out) is summed over a window
+// of steps, and the cuts move half way towards shares that would have made the busy times
+// equal.
 // Equal shares make every barrier wait for the slowest core, and on a virtual machine one
 // vCPU can run 1.5 times slower than the other for minutes at a time.
 #pragma once
