@@ -147,8 +147,8 @@ H5Id make_group(hid_t parent, const char* name) {
               std::string("cannot create group /") + name);
 }
 
-template <class T>
-void write_array(hid_t group, const std::string& where, const char* name, const std::vector<T>& v) {
+template <class T, class Allocator>
+void write_array(hid_t group, const std::string& where, const char* name, const std::vector<T, Allocator>& v) {
   const std::string path = where + "/" + name;
   const hsize_t n = v.size();
   H5Id space(H5Screate_simple(1, &n, nullptr), H5Sclose, "cannot create the dataspace of " + path);
@@ -208,8 +208,8 @@ void check_storage(hid_t ds, const std::string& path, std::size_t element_size) 
   }
 }
 
-template <class T>
-std::vector<T> read_array(hid_t group, const std::string& where, const char* name) {
+template <class T, class Allocator = std::allocator<T>>
+std::vector<T, Allocator> read_array(hid_t group, const std::string& where, const char* name) {
   const std::string path = where + "/" + name;
   H5Id ds(H5Dopen2(group, name, H5P_DEFAULT), H5Dclose, "checkpoint has no dataset " + path);
   H5Id type(H5Dget_type(ds), H5Tclose, "cannot read the type of " + path);
@@ -221,7 +221,7 @@ std::vector<T> read_array(hid_t group, const std::string& where, const char* nam
     throw CheckpointError("dataset " + path + " is not one-dimensional");
   if (n > kMaxElements) throw CheckpointError("dataset " + path + " claims " + std::to_string(n) + " elements");
   if (n > 0) check_storage(ds, path, sizeof(T));
-  std::vector<T> v(n);
+  std::vector<T, Allocator> v(n);
   if (n > 0) check(H5Dread(ds, Types<T>::mem(), H5S_ALL, H5S_ALL, H5P_DEFAULT, v.data()), "cannot read " + path);
   return v;
 }
@@ -407,25 +407,25 @@ EngineState read_state(hid_t file) {
   Bodies& b = s.bodies;
   {
     H5Id g(H5Gopen2(file, "bodies", H5P_DEFAULT), H5Gclose, "checkpoint has no group /bodies");
-    b.x = read_array<double>(g, "/bodies", "x");
+    b.x = read_array<double, PageAligned<double>>(g, "/bodies", "x");
     const std::size_t n = b.x.size();
     for (auto [name, v] : {std::pair{"y", &b.y}, {"vx", &b.vx}, {"vy", &b.vy}, {"omega", &b.omega}, {"fx", &b.fx},
                            {"fy", &b.fy}, {"torque", &b.torque}, {"radius", &b.radius}, {"mass", &b.mass},
                            {"inv_mass", &b.inv_mass}, {"inertia", &b.inertia}}) {
-      *v = read_array<double>(g, "/bodies", name);
+      *v = read_array<double, PageAligned<double>>(g, "/bodies", name);
       expect_length(v->size(), n, std::string("/bodies/") + name, "/bodies/x");
     }
-    b.image_x = read_array<std::int32_t>(g, "/bodies", "image_x");
+    b.image_x = read_array<std::int32_t, PageAligned<std::int32_t>>(g, "/bodies", "image_x");
     expect_length(b.image_x.size(), n, "/bodies/image_x", "/bodies/x");
-    b.image_y = read_array<std::int32_t>(g, "/bodies", "image_y");
+    b.image_y = read_array<std::int32_t, PageAligned<std::int32_t>>(g, "/bodies", "image_y");
     expect_length(b.image_y.size(), n, "/bodies/image_y", "/bodies/x");
   }
   const std::size_t n = b.size();
   {
     H5Id g(H5Gopen2(file, "walls", H5P_DEFAULT), H5Gclose, "checkpoint has no group /walls");
-    s.wall_spring_bottom = read_array<double>(g, "/walls", "spring_bottom");
+    s.wall_spring_bottom = read_array<double, PageAligned<double>>(g, "/walls", "spring_bottom");
     expect_length(s.wall_spring_bottom.size(), n, "/walls/spring_bottom", "/bodies/x");
-    s.wall_spring_top = read_array<double>(g, "/walls", "spring_top");
+    s.wall_spring_top = read_array<double, PageAligned<double>>(g, "/walls", "spring_top");
     expect_length(s.wall_spring_top.size(), n, "/walls/spring_top", "/bodies/x");
   }
   {

@@ -7,21 +7,23 @@
 #include <cstdint>
 #include <vector>
 
+#include "engine/page_array.hpp"
+
 namespace dragsim {
 
 struct Bodies {
   // Dynamic state (hashed into the state digest, saved in checkpoints).
-  std::vector<double> x, y;          // position, wrapped into the box
-  std::vector<std::int32_t> image_x, image_y;  // periodic images crossed (unwrapped = x + image_x lx)
-  std::vector<double> vx, vy;        // velocity
-  std::vector<double> omega;         // angular velocity (counter-clockwise)
-  std::vector<double> fx, fy;        // force of the last evaluation (contacts + external)
-  std::vector<double> torque;        // contact torque of the last evaluation
+  PageArray<double> x, y;          // position, wrapped into the box
+  PageArray<std::int32_t> image_x, image_y;  // periodic images crossed (unwrapped = x + image_x lx)
+  PageArray<double> vx, vy;        // velocity
+  PageArray<double> omega;         // angular velocity (counter-clockwise)
+  PageArray<double> fx, fy;        // force of the last evaluation (contacts + external)
+  PageArray<double> torque;        // contact torque of the last evaluation
   // Constant properties.
-  std::vector<double> radius;
-  std::vector<double> mass;
-  std::vector<double> inv_mass;      // 0 for a body whose velocity is prescribed
-  std::vector<double> inertia;       // I = m d^2 / 8 (a uniform disk)
+  PageArray<double> radius;
+  PageArray<double> mass;
+  PageArray<double> inv_mass;      // 0 for a body whose velocity is prescribed
+  PageArray<double> inertia;       // I = m d^2 / 8 (a uniform disk)
 
   std::size_t size() const { return x.size(); }
 

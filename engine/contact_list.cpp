@@ -47,7 +47,7 @@ void ContactList::rebuild(const Bodies& bodies, const Model& model, bool has_tra
   for (int c = 0; c < cell_count; ++c) cell_start_[c + 1] += cell_start_[c];
   cell_bodies_.resize(n - first_grain);
   {
-    std::vector<std::uint32_t>& fill = row_;
+    auto& fill = row_;
     fill.assign(cell_start_.begin(), cell_start_.end() - 1);
     for (std::uint32_t b = first_grain; b < n; ++b)
       cell_bodies_[fill[grid.cell_y(bodies.y[b]) * grid.nx + grid.cell_x(bodies.x[b])]++] = b;
@@ -130,10 +130,10 @@ void ContactList::rebuild(const Bodies& bodies, const Model& model, bool has_tra
   touching.swap(new_touching_);
   // The old list is not needed until the next rebuild: give its memory back rather than
   // hold two lists (rebuilds are rare, so the allocation costs nothing measurable).
-  std::vector<std::uint32_t>().swap(new_first_);
-  std::vector<std::uint32_t>().swap(new_second_);
-  std::vector<double>().swap(new_spring_);
-  std::vector<std::uint8_t>().swap(new_touching_);
+  decltype(new_first_)().swap(new_first_);
+  decltype(new_second_)().swap(new_second_);
+  decltype(new_spring_)().swap(new_spring_);
+  decltype(new_touching_)().swap(new_touching_);
 
   // Incidence lists. Pairs are visited in (first, second) order, so body b receives its
   // partners below b first (as second) and then those above b (as first): ascending.
@@ -151,9 +151,9 @@ void ContactList::rebuild(const Bodies& bodies, const Model& model, bool has_tra
   }
 
   // The cell list and the row scratch are not needed until the next rebuild either.
-  std::vector<std::uint32_t>().swap(cell_start_);
-  std::vector<std::uint32_t>().swap(cell_bodies_);
-  std::vector<std::uint32_t>().swap(row_);
+  decltype(cell_start_)().swap(cell_start_);
+  decltype(cell_bodies_)().swap(cell_bodies_);
+  decltype(row_)().swap(row_);
 
   x_at_build_ = bodies.x;
   y_at_build_ = bodies.y;

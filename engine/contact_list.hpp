@@ -15,15 +15,15 @@ namespace dragsim {
 class ContactList {
  public:
   // Pairs, sorted by (first, second) with first < second.
-  std::vector<std::uint32_t> first, second;
-  std::vector<double> tangential_spring;  // xi along t = e_z x n; 0 while not touching
+  PageArray<std::uint32_t> first, second;
+  PageArray<double> tangential_spring;  // xi along t = e_z x n; 0 while not touching
   // Bit 0: touching at the last force evaluation; bit 1: that changed in it (for events).
-  std::vector<std::uint8_t> touching;
+  PageArray<std::uint8_t> touching;
 
   // Incidence: for body b, entries offsets[b] .. offsets[b+1] of `incident` hold
   // (pair index << 1) | (b is the pair's second body), by ascending partner id.
-  std::vector<std::uint32_t> offsets;
-  std::vector<std::uint32_t> incident;
+  PageArray<std::uint32_t> offsets;
+  PageArray<std::uint32_t> incident;
 
   // Rebuild from scratch with this skin, carrying each surviving pair's tangential spring over.
   void rebuild(const Bodies& bodies, const Model& model, bool has_tracer, double skin);
@@ -36,22 +36,22 @@ class ContactList {
   // periodic axis, with a 0.1% margin; from the grains of the last build.
   double widest_skin(const Model& model) const;
   // Positions at the last rebuild: a rebuild is due once a body has moved half the skin.
-  const std::vector<double>& reference_x() const { return x_at_build_; }
-  const std::vector<double>& reference_y() const { return y_at_build_; }
-  const std::vector<std::int32_t>& reference_image_x() const { return image_x_at_build_; }
-  const std::vector<std::int32_t>& reference_image_y() const { return image_y_at_build_; }
+  const PageArray<double>& reference_x() const { return x_at_build_; }
+  const PageArray<double>& reference_y() const { return y_at_build_; }
+  const PageArray<std::int32_t>& reference_image_x() const { return image_x_at_build_; }
+  const PageArray<std::int32_t>& reference_image_y() const { return image_y_at_build_; }
 
   std::size_t size() const { return first.size(); }
   long rebuild_count() const { return rebuilds_; }
 
  private:
-  std::vector<double> x_at_build_, y_at_build_;
-  std::vector<std::int32_t> image_x_at_build_, image_y_at_build_;
+  PageArray<double> x_at_build_, y_at_build_;
+  PageArray<std::int32_t> image_x_at_build_, image_y_at_build_;
   // Scratch of a rebuild (released at its end).
-  std::vector<std::uint32_t> cell_start_, cell_bodies_, row_;
-  std::vector<std::uint32_t> new_first_, new_second_;
-  std::vector<double> new_spring_;
-  std::vector<std::uint8_t> new_touching_;
+  PageArray<std::uint32_t> cell_start_, cell_bodies_, row_;
+  PageArray<std::uint32_t> new_first_, new_second_;
+  PageArray<double> new_spring_;
+  PageArray<std::uint8_t> new_touching_;
   long rebuilds_ = 0;
   double skin_ = 0.0;
   double max_grain_radius_ = 0.0;

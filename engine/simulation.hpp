@@ -51,7 +51,7 @@ struct ExternalForce {
 struct EngineState {
   long step = 0;
   Bodies bodies;
-  std::vector<double> wall_spring_bottom, wall_spring_top;
+  PageArray<double> wall_spring_bottom, wall_spring_top;
   std::vector<TangentialSpring> springs;
   std::vector<ExternalForce> external;  // the constant forces included in bodies.fx/fy
   double tracer_contact_x = 0.0, tracer_contact_y = 0.0;
@@ -290,18 +290,18 @@ class Simulation {
   ContactList contacts_;
   long step_now_ = 0, built_at_step_ = 0;  // the step of the rebuild under way, and of the last one
   // Per-pair force buffer (canonical pair order), gathered per body in a fixed order.
-  std::vector<double> pair_fx_, pair_fy_, pair_ft_;
+  PageArray<double> pair_fx_, pair_fy_, pair_ft_;
   // Per-body wall springs.
-  std::vector<double> wall_spring_bottom_, wall_spring_top_;
+  PageArray<double> wall_spring_bottom_, wall_spring_top_;
   // Per block of 64 bodies (whole blocks per thread and per chunk of a force pass): x-forces
   // of the walls and the plate, and the grains' momentum, so that these sums need no pass
   // of their own and come out the same for any thread count.
   std::vector<double> block_wall_fx_, block_plate_fx_, block_px_, block_py_;
   double grain_mass_ = 0.0;
-  std::vector<std::uint8_t> wall_touching_;  // bits: bottom, top touching; bottom, top changed
+  PageArray<std::uint8_t> wall_touching_;  // bits: bottom, top touching; bottom, top changed
   // One entry per distinct set of values, and each body's index into them.
   std::vector<KickFactors> kick_factors_;
-  std::vector<std::uint32_t> kick_class_;
+  PageArray<std::uint32_t> kick_class_;
   std::vector<ExternalForce> external_;
   // Per thread: the contacts that changed in the steps of the last advance(), pairs (of its
   // pair share) and walls (of its body share), and where each step's end (the counts after

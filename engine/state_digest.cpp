@@ -34,7 +34,8 @@ class Hasher {
   void add_u32(std::uint32_t v) { put(v, 4); }
   void add_f64(double v) { put(std::bit_cast<std::uint64_t>(v), 8); }
   // A whole array of binary64: on a little-endian machine its memory is the layout's bytes.
-  void add(const std::vector<double>& values) {
+  template <class Allocator>
+  void add(const std::vector<double, Allocator>& values) {
     if constexpr (std::endian::native == std::endian::little) {
       flush();
       if (!values.empty()) XXH64_update(state_, values.data(), values.size() * sizeof(double));

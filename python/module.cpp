@@ -49,8 +49,8 @@ struct CppWork {
   std::lock_guard<std::mutex> lock{cpp_work};
 };
 
-template <typename T>
-py::array_t<T> to_numpy(const std::vector<T>& v) {
+template <typename T, class Allocator>
+py::array_t<T> to_numpy(const std::vector<T, Allocator>& v) {
   py::array_t<T> a(static_cast<py::ssize_t>(v.size()));
   if (!v.empty()) std::memcpy(a.mutable_data(), v.data(), v.size() * sizeof(T));
   return a;

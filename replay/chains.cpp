@@ -19,8 +19,8 @@ namespace fs = std::filesystem;
 
 namespace {
 
-template <class T>
-void h5_write(hid_t file, const char* name, const std::vector<T>& v, hid_t type, const std::string& path) {
+template <class T, class Allocator>
+void h5_write(hid_t file, const char* name, const std::vector<T, Allocator>& v, hid_t type, const std::string& path) {
   write_h5_dataset(file, name, type, v.data(), {static_cast<hsize_t>(v.size())}, path);
 }
 

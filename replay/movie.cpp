@@ -101,9 +101,9 @@ FrameState frame_state(const Simulation& sim, bool with_chains) {
   f.box_y = m.box_y;
   f.walls = m.has_walls();
   f.has_tracer = sim.has_tracer();
-  f.x = b.x;
-  f.y = b.y;
-  f.radius = b.radius;
+  f.x.assign(b.x.begin(), b.x.end());
+  f.y.assign(b.y.begin(), b.y.end());
+  f.radius.assign(b.radius.begin(), b.radius.end());
   const double vx0 = f.has_tracer ? b.vx[0] : 0.0, vy0 = f.has_tracer ? b.vy[0] : 0.0;
   f.speed.resize(b.size());
   for (std::size_t i = 0; i < b.size(); ++i) f.speed[i] = std::hypot(b.vx[i] - vx0, b.vy[i] - vy0);

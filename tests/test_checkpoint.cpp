@@ -100,7 +100,7 @@ void write_bytes(const fs::path& p, const std::vector<char>& bytes) {
   out.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
 }
 
-template <class T> bool bitwise_equal(const std::vector<T>& a, const std::vector<T>& b) {
+template <class T, class A> bool bitwise_equal(const std::vector<T, A>& a, const std::vector<T, A>& b) {
   return a.size() == b.size() && (a.empty() || std::memcmp(a.data(), b.data(), a.size() * sizeof(T)) == 0);
 }
 bool bitwise_equal(double a, double b) { return std::memcmp(&a, &b, sizeof a) == 0; }
@@ -461,7 +461,7 @@ bool have_h5py() {
 
 std::string plugin_env() { return "HDF5_PLUGIN_PATH=" + quote(DRAGSIM_HDF5_PLUGIN_DIR) + " "; }
 
-std::string hex_bytes(const std::vector<double>& v) {
+std::string hex_bytes(const PageArray<double>& v) {
   std::string s;
   char b[3];
   for (std::size_t k = 0; k < v.size() * sizeof(double); ++k) {

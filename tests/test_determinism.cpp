@@ -735,8 +735,8 @@ TEST(Determinism, ListRebuildsExactlyWhenADisplacementPassesHalfTheSkin) {
           }
           EXPECT_GE(c.skin(), m.skin);
           EXPECT_LE(c.skin(), kLargestSkinFactor * m.skin);
-          const std::vector<double> x0 = c.reference_x(), y0 = c.reference_y();
-          const std::vector<std::int32_t> ix0 = c.reference_image_x(), iy0 = c.reference_image_y();
+          const PageArray<double> x0 = c.reference_x(), y0 = c.reference_y();
+          const PageArray<std::int32_t> ix0 = c.reference_image_x(), iy0 = c.reference_image_y();
           const long before = c.rebuild_count();
           sim.step();
           const Bodies& b = sim.bodies();

@@ -112,7 +112,7 @@ TEST_F(DigestPython, ScriptGivesEveryCheckpointsRecordedDigest) {
 
   const EngineState end = read_checkpoint(checkpoint(300).string()).state;
   EXPECT_GT(end.springs.size(), 50u) << "too few tangential springs to test their part of the layout";
-  auto nonzero = [](const std::vector<double>& v) {
+  auto nonzero = [](const PageArray<double>& v) {
     return std::count_if(v.begin(), v.end(), [](double s) { return s != 0.0; });
   };
   EXPECT_GT(nonzero(end.wall_spring_bottom) + nonzero(end.wall_spring_top), 0) << "no wall spring is in play";
@@ -132,7 +132,7 @@ TEST_F(DigestPython, ScriptAndEngineAgreeOnEveryFieldOfTheLayout) {
   ASSERT_EQ(Simulation::restore(model, original.state, original.meta.has_tracer).state_digest(), digest);
   ASSERT_FALSE(original.state.springs.empty());
 
-  auto ulp = [](std::vector<double>& v, std::size_t i) { v[i] = std::nextafter(v[i], INFINITY); };
+  auto ulp = [](PageArray<double>& v, std::size_t i) { v[i] = std::nextafter(v[i], INFINITY); };
   const std::size_t i = 17, last = original.state.bodies.size() - 1;
   const std::vector<std::pair<std::string, std::function<void(EngineState&)>>> changes = {
       {"step", [](EngineState& s) { s.step += 1; }},
