@@ -11,11 +11,31 @@
 namespace dragsim {
 namespace {
 
+// A position's cell in [0, n): clamped as a double, before the conversion, which is
+// undefined for NaN and for values past int's range (a body that blew up reaches a rebuild
+// before the next stability check sees it). The same cell as a clamp after the conversion
+// for every finite value that converts.
+int clamped_cell(double v, int n) {
+  if (!(v >= 0.0)) return 0;  // NaN too
+  if (v >= n - 1) return n - 1;
+  return static_cast<int>(v);
+}
+
+// floor(v) as an int, held within +-2^20 cells (far more than any box has, and a span of two
+// such stays inside int): the tracer's reach, which may lie outside the box.
+int floor_cell(double v) {
+  constexpr double kLimit = 1 << 20;
+  const double f = std::floor(v);
+  if (!(f >= -kLimit)) return -(1 << 20);  // NaN too
+  if (f > kLimit) return 1 << 20;
+  return static_cast<int>(f);
+}
+
 struct CellGrid {
   int nx = 1, ny = 1;
   double inv_size_x = 0.0, inv_size_y = 0.0;
-  int cell_x(double x) const { return std::clamp(static_cast<int>(x * inv_size_x), 0, nx - 1); }
-  int cell_y(double y) const { return std::clamp(static_cast<int>(y * inv_size_y), 0, ny - 1); }
+  int cell_x(double x) const { return clamped_cell(x * inv_size_x, nx); }
+  int cell_y(double y) const { return clamped_cell(y * inv_size_y, ny); }
 };
 
 }  // namespace
@@ -85,10 +105,10 @@ void ContactList::rebuild(const Bodies& bodies, const Model& model, bool has_tra
     const bool is_tracer = has_tracer && a == 0;
     if (is_tracer) {
       const double reach_max = bodies.radius[0] + max_grain_radius + tracer_skin(skin);
-      const int cx0 = static_cast<int>(std::floor((bodies.x[0] - reach_max) * grid.inv_size_x));
-      const int cx1 = static_cast<int>(std::floor((bodies.x[0] + reach_max) * grid.inv_size_x));
-      const int cy0 = static_cast<int>(std::floor((bodies.y[0] - reach_max) * grid.inv_size_y));
-      const int cy1 = static_cast<int>(std::floor((bodies.y[0] + reach_max) * grid.inv_size_y));
+      const int cx0 = floor_cell((bodies.x[0] - reach_max) * grid.inv_size_x);
+      const int cx1 = floor_cell((bodies.x[0] + reach_max) * grid.inv_size_x);
+      const int cy0 = floor_cell((bodies.y[0] - reach_max) * grid.inv_size_y);
+      const int cy1 = floor_cell((bodies.y[0] + reach_max) * grid.inv_size_y);
       visit_cells(cx0, cx1, cy0, cy1, [&](std::uint32_t b) {
         if (within(0, b, bodies.radius[0] + bodies.radius[b] + tracer_skin(skin))) row_.push_back(b);
       });
