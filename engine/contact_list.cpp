@@ -8,28 +8,10 @@
 #include <cmath>
 #include <stdexcept>
 
+#include "engine/cell_index.hpp"
+
 namespace dragsim {
 namespace {
-
-// A position's cell in [0, n): clamped as a double, before the conversion, which is
-// undefined for NaN and for values past int's range (a body that blew up reaches a rebuild
-// before the next stability check sees it). The same cell as a clamp after the conversion
-// for every finite value that converts.
-int clamped_cell(double v, int n) {
-  if (!(v >= 0.0)) return 0;  // NaN too
-  if (v >= n - 1) return n - 1;
-  return static_cast<int>(v);
-}
-
-// floor(v) as an int, held within +-2^20 cells (far more than any box has, and a span of two
-// such stays inside int): the tracer's reach, which may lie outside the box.
-int floor_cell(double v) {
-  constexpr double kLimit = 1 << 20;
-  const double f = std::floor(v);
-  if (!(f >= -kLimit)) return -(1 << 20);  // NaN too
-  if (f > kLimit) return 1 << 20;
-  return static_cast<int>(f);
-}
 
 struct CellGrid {
   int nx = 1, ny = 1;
@@ -51,8 +33,13 @@ void ContactList::rebuild(const Bodies& bodies, const Model& model, bool has_tra
   const bool periodic_y = model.y_boundary == YBoundary::periodic;
 
   CellGrid grid;
-  grid.nx = std::max(1, static_cast<int>(model.box_x / cell_size));
-  grid.ny = std::max(1, static_cast<int>(model.box_y / cell_size));
+  const double cells_x = std::floor(model.box_x / cell_size), cells_y = std::floor(model.box_y / cell_size);
+  if (!(cells_x <= kMaxCellsPerAxis && cells_y <= kMaxCellsPerAxis && cells_x * cells_y <= kMaxCellsPerAxis * 256.0))
+    throw std::invalid_argument("box too large for the neighbour cells: " + std::to_string(cells_x) + " x " +
+                                std::to_string(cells_y) + " cells of " + std::to_string(cell_size) +
+                                " d; at most 2^20 per axis and 2^28 in all");
+  grid.nx = std::max(1, static_cast<int>(cells_x));
+  grid.ny = std::max(1, static_cast<int>(cells_y));
   if (grid.nx < 3 || (periodic_y && grid.ny < 3))
     throw std::invalid_argument("box too small for the neighbour cells: it must span at least "
                                 "3 cells of " + std::to_string(cell_size) + " d per periodic axis");

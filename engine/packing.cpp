@@ -14,6 +14,7 @@
 #include <cstdio>
 #include <numeric>
 
+#include "engine/cell_index.hpp"
 #include "engine/rng.hpp"
 
 namespace dragsim {
@@ -81,12 +82,7 @@ double wrap(double x, double box) {
   return w;
 }
 
-int cell_of(double x, double inv_width, int cells) {
-  const double c = std::floor(x * inv_width);
-  if (!(c >= 0.0)) return 0;  // also catches NaN
-  if (c >= cells - 1) return cells - 1;
-  return static_cast<int>(c);
-}
+int cell_of(double x, double inv_width, int cells) { return clamped_cell(x * inv_width, cells); }
 
 std::string format(const char* fmt, double a = 0, double b = 0, double c = 0, double d = 0) {
   char buf[512];

@@ -7,6 +7,7 @@
 #include <cstdint>
 #include <limits>
 #include <new>
+#include <utility>
 
 #include "checkpoint/scenario.hpp"
 #include "engine/page_array.hpp"
@@ -20,23 +21,25 @@ constexpr std::uintptr_t kPage = 4096;
 
 bool starts_a_page(const void* p) { return reinterpret_cast<std::uintptr_t>(p) % kPage == 0; }
 
-TEST(PageArray, EveryAllocationStartsAPageAndHoldsWholePages) {
+TEST(PageArray, EveryAllocationStartsAPageAndIsWholePagesLong) {
   for (std::size_t n : {std::size_t{1}, std::size_t{511}, std::size_t{512}, std::size_t{513}, std::size_t{15107}}) {
-    PageArray<double> a(n, 1.0), b(n, 2.0);
+    const PageArray<double> a(n, 1.0);
     EXPECT_TRUE(starts_a_page(a.data())) << n;
-    EXPECT_TRUE(starts_a_page(b.data())) << n;
-    // Whole pages each: the two never share one.
-    const auto a0 = reinterpret_cast<std::uintptr_t>(a.data()), b0 = reinterpret_cast<std::uintptr_t>(b.data());
-    const std::uintptr_t pages = (n * sizeof(double) + kPage - 1) / kPage * kPage;
-    EXPECT_TRUE(a0 + pages <= b0 || b0 + pages <= a0) << n;
   }
-  PageArray<std::uint8_t> flags(3, 1);
+  const PageArray<std::uint8_t> flags(3, 1);
   EXPECT_TRUE(starts_a_page(flags.data()));
+  // Whole pages, so that nothing else malloc hands out lies on an array's last page.
+  EXPECT_EQ(PageAligned<double>::bytes_for(1), 4096u);
+  EXPECT_EQ(PageAligned<double>::bytes_for(512), 4096u);
+  EXPECT_EQ(PageAligned<double>::bytes_for(513), 8192u);
+  EXPECT_EQ(PageAligned<std::uint8_t>::bytes_for(4097), 8192u);
 }
 
 TEST(PageArray, AnImpossibleSizeThrowsInsteadOfWrapping) {
   PageAligned<double> allocator;
   EXPECT_THROW(allocator.allocate(std::numeric_limits<std::size_t>::max() / 4), std::bad_array_new_length);
+  // n * 8 fits, but the round-up to a page would wrap.
+  EXPECT_THROW(allocator.allocate(std::numeric_limits<std::size_t>::max() / 8), std::bad_array_new_length);
 }
 
 TEST(PageArray, TheEnginesStreamedArraysStartPages) {
@@ -46,15 +49,23 @@ TEST(PageArray, TheEnginesStreamedArraysStartPages) {
   const SceneSetup setup = build_scene(s, "");
   Simulation sim(s.model(), setup.bodies, setup.has_tracer, 2);
   sim.run(5);
+  // The Simulation's own buffers (pair forces, wall springs) are private: the type of their
+  // declarations says the same, and this checks what users and the step both reach.
   const Bodies& b = sim.bodies();
-  for (const PageArray<double>* v : {&b.x, &b.y, &b.vx, &b.vy, &b.omega, &b.fx, &b.fy, &b.torque, &b.radius})
-    EXPECT_TRUE(starts_a_page(v->data()));
+  const std::pair<const char*, const PageArray<double>*> doubles[] = {
+      {"x", &b.x}, {"y", &b.y}, {"vx", &b.vx}, {"vy", &b.vy}, {"omega", &b.omega}, {"fx", &b.fx}, {"fy", &b.fy},
+      {"torque", &b.torque}, {"radius", &b.radius}, {"mass", &b.mass}, {"inv_mass", &b.inv_mass},
+      {"inertia", &b.inertia}, {"tangential_spring", &sim.contacts().tangential_spring}};
+  for (const auto& [name, v] : doubles) {
+    ASSERT_FALSE(v->empty()) << name;
+    EXPECT_TRUE(starts_a_page(v->data())) << name;
+  }
+  const ContactList& c = sim.contacts();
+  ASSERT_GT(c.size(), 0u);
   EXPECT_TRUE(starts_a_page(b.image_x.data()));
   EXPECT_TRUE(starts_a_page(b.image_y.data()));
-  const ContactList& c = sim.contacts();
   EXPECT_TRUE(starts_a_page(c.first.data()));
   EXPECT_TRUE(starts_a_page(c.second.data()));
-  EXPECT_TRUE(starts_a_page(c.tangential_spring.data()));
   EXPECT_TRUE(starts_a_page(c.touching.data()));
   EXPECT_TRUE(starts_a_page(c.offsets.data()));
   EXPECT_TRUE(starts_a_page(c.incident.data()));
