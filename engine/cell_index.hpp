@@ -1,6 +1,6 @@
 // A position's neighbour cell as an int, without converting NaN or a value past int's range
-// to int, which is undefined behaviour: a body that blew up reaches a list build (the
-// engine's, every few steps) before the stability check (every 100 steps) sees it.
+// to int, which is undefined behaviour: a body that blew up moves far at once, so it starts
+// a list rebuild before the stability check (every 100 steps of a run) sees it.
 #pragma once
 #include <cmath>
 

@@ -65,9 +65,9 @@ constexpr long kPrefetchAhead = 192;
 // with the bodies' arrays they are more streams than the prefetcher follows: at 971k grains
 // asking for them 128 pairs ahead took 3-5% off a step (two alternated sets; 256: about
 // the same; 512: 1%). Since the arrays start pages (engine/page_array.hpp), 64 ahead is
-// about 2% faster again at 971k (11.10 against 11.29 ns, four alternated runs; 32 and 96
-// in between) and the same at 243k. At 15k, where they are in cache, asking cost 1.3%: so
-// it is done only from kPrefetchPairsFrom bodies on.
+// about 2% faster again at 971k (medians 11.11 against 11.31 ns over four alternated runs;
+// 32 read 11.08-11.20, 96 11.11-12.46) and the same at 243k. At 15k, where they are in
+// cache, asking cost 1.3%: so it is done only from kPrefetchPairsFrom bodies on.
 constexpr long kPairPrefetchAhead = 64;
 template <bool Friction>
 void pair_forces_avx512(const PairForceArgs& a, long begin, long end) {
