@@ -9,6 +9,8 @@ namespace dragsim {
 // The most cells a neighbour grid may have along one axis (ContactList::rebuild refuses more),
 // so that floor_cell's clamp never cuts a cell a body in the box can reach.
 constexpr int kMaxCellsPerAxis = 1 << 20;
+// And in all: the cell list's counts (one int each) stay a few hundred MB at most.
+constexpr double kMaxCells = 1 << 28;
 
 // The cell of v (a position times cells per unit length) in [0, n): below 0 and NaN give 0,
 // n - 1 and above give n - 1. For every v in between, the truncation of v: the same cell as

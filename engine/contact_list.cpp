@@ -34,7 +34,7 @@ void ContactList::rebuild(const Bodies& bodies, const Model& model, bool has_tra
 
   CellGrid grid;
   const double cells_x = std::floor(model.box_x / cell_size), cells_y = std::floor(model.box_y / cell_size);
-  if (!(cells_x <= kMaxCellsPerAxis && cells_y <= kMaxCellsPerAxis && cells_x * cells_y <= kMaxCellsPerAxis * 256.0))
+  if (!(cells_x <= kMaxCellsPerAxis && cells_y <= kMaxCellsPerAxis && cells_x * cells_y <= kMaxCells))
     throw std::invalid_argument("box too large for the neighbour cells: " + std::to_string(cells_x) + " x " +
                                 std::to_string(cells_y) + " cells of " + std::to_string(cell_size) +
                                 " d; at most 2^20 per axis and 2^28 in all");
