@@ -11,6 +11,7 @@
 #include "checkpoint/scenario.hpp"
 #include "engine/adaptive_skin.hpp"
 #include "engine/simulation.hpp"
+#include "tests/ci_scene.hpp"
 #include "tools/src/scene_setup.hpp"
 
 using namespace dragsim;
@@ -40,9 +41,7 @@ struct Skins {
   long rebuilds = 0;
 };
 Skins skins_of(const std::vector<std::string>& overrides, long steps) {
-  Scenario s;
-  for (const char* o : {"box.lx=40", "box.ly=30", "tracer.diameter=6"}) s.apply_override(o);
-  for (const auto& o : overrides) s.apply_override(o);
+  const Scenario s = dragsim_test::ci_scenario(overrides);
   const SceneSetup setup = build_scene(s, "");
   Simulation sim(s.model(), setup.bodies, setup.has_tracer, 1);
   Skins k;

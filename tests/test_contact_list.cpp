@@ -18,6 +18,7 @@
 #include "checkpoint/scenario.hpp"
 #include "engine/cell_index.hpp"
 #include "engine/contact_list.hpp"
+#include "tests/ci_scene.hpp"
 #include "tools/src/scene_setup.hpp"
 
 using namespace dragsim;
@@ -32,9 +33,7 @@ struct Scene {
 
 // The small CI scene (about 800 grains, a D = 6 tracer), with walls or periodic in y.
 Scene small_scene(const std::string& y_boundary) {
-  Scenario s;
-  for (const char* o : {"box.lx=40", "box.ly=30", "tracer.diameter=6"}) s.apply_override(o);
-  s.apply_override("box.y_boundary=" + y_boundary);
+  const Scenario s = dragsim_test::ci_scenario({"box.y_boundary=" + y_boundary});
   const SceneSetup setup = build_scene(s, "");
   return {s.model(), setup.bodies, setup.has_tracer};
 }

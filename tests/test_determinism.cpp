@@ -18,6 +18,7 @@
 #include "engine/adaptive_skin.hpp"
 #include "engine/simulation.hpp"
 #include "checkpoint/scenario.hpp"
+#include "tests/ci_scene.hpp"
 #include "tools/src/scene_setup.hpp"
 
 using namespace dragsim;
@@ -31,14 +32,10 @@ struct CiScene {
 };
 
 // Small scenes of the kind CI can afford: ~800 grains, a D = 6 tracer, 3000 steps.
-const std::vector<std::string> kCommon = {"box.lx=40", "box.ly=30", "tracer.diameter=6", "tracer.force=0.5"};
-
-// The small CI scene with these settings on top.
-Scenario ci_scenario(const std::vector<std::string>& overrides = {}) {
-  Scenario s;
-  for (const auto& o : kCommon) s.apply_override(o);
-  for (const auto& o : overrides) s.apply_override(o);
-  return s;
+// The small CI scene (tests/ci_scene.hpp), its tracer pulled with 0.5, these settings on top.
+Scenario ci_scenario(std::vector<std::string> overrides = {}) {
+  overrides.insert(overrides.begin(), "tracer.force=0.5");
+  return dragsim_test::ci_scenario(overrides);
 }
 
 // Two engines' contact changes of one step, record by record.

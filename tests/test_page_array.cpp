@@ -12,6 +12,7 @@
 #include "checkpoint/scenario.hpp"
 #include "engine/page_array.hpp"
 #include "engine/simulation.hpp"
+#include "tests/ci_scene.hpp"
 #include "tools/src/scene_setup.hpp"
 
 namespace dragsim {
@@ -44,8 +45,7 @@ TEST(PageArray, AnImpossibleSizeThrowsInsteadOfWrapping) {
 
 TEST(PageArray, TheEnginesStreamedArraysStartPages) {
   // The small CI scene (about 800 grains and a tracer), on a team of two.
-  Scenario s;
-  for (const char* o : {"box.lx=40", "box.ly=30", "tracer.diameter=6"}) s.apply_override(o);
+  const Scenario s = dragsim_test::ci_scenario();
   const SceneSetup setup = build_scene(s, "");
   Simulation sim(s.model(), setup.bodies, setup.has_tracer, 2);
   sim.run(5);

@@ -11,6 +11,7 @@
 
 #include "checkpoint/scenario.hpp"
 #include "engine/simulation.hpp"
+#include "tests/ci_scene.hpp"
 #include "tools/src/scene_setup.hpp"
 
 using namespace dragsim;
@@ -20,9 +21,7 @@ namespace {
 // The small CI scene (about 800 grains, a D = 6 tracer), stepped 200 steps: a state with
 // contacts everywhere, its tracer moving. With walls or periodic in y.
 EngineState stepped_state(const std::string& y_boundary, Model& model, bool& has_tracer) {
-  Scenario s;
-  for (const char* o : {"box.lx=40", "box.ly=30", "tracer.diameter=6", "tracer.force=0.5"}) s.apply_override(o);
-  s.apply_override("box.y_boundary=" + y_boundary);
+  const Scenario s = dragsim_test::ci_scenario({"tracer.force=0.5", "box.y_boundary=" + y_boundary});
   const SceneSetup setup = build_scene(s, "");
   model = s.model();
   has_tracer = setup.has_tracer;
