@@ -31,8 +31,8 @@ struct CiScene {
   std::uint64_t golden;
 };
 
-// Small scenes of the kind CI can afford: ~800 grains, a D = 6 tracer, 3000 steps.
-// The small CI scene (tests/ci_scene.hpp), its tracer pulled with 0.5, these settings on top.
+// The small CI scene (tests/ci_scene.hpp: ~800 grains, a D = 6 tracer; runs of 3000 steps
+// here), its tracer pulled with 0.5, these settings on top.
 Scenario ci_scenario(std::vector<std::string> overrides = {}) {
   overrides.insert(overrides.begin(), "tracer.force=0.5");
   return dragsim_test::ci_scenario(overrides);
