@@ -689,10 +689,7 @@ bool Simulation::drift_vote(Share share, double fastest) {
     const double tracer_reach = contacts_.tracer_skin() - half_skin;
     moved = moved || largest_squared_drift(0, 1) > tracer_reach * tracer_reach;
   }
-  rebuild_votes_[thread_index()] = moved ? 1 : 0;
-  team_barrier();
-  for (std::uint8_t vote : rebuild_votes_) moved = moved || vote != 0;
-  return moved;
+  return team_vote(moved);
 }
 
 void Simulation::forget_drift_bounds() {
@@ -810,6 +807,21 @@ void Simulation::run(long steps) {
 
 Share Simulation::own_share() const { return body_shares_.share(omp_get_thread_num(), omp_get_num_threads()); }
 Share Simulation::pair_share() const { return pair_shares_.share(omp_get_thread_num(), omp_get_num_threads()); }
+
+bool Simulation::team_vote(bool mine) {
+  const int thread = omp_get_thread_num(), team = omp_get_num_threads();
+  body_shares_.stop(thread);
+  bool any;
+  if (team <= cpus_) {
+    any = barrier_.wait_any(team, mine);
+  } else {
+    rebuild_votes_[static_cast<std::size_t>(thread)] = mine ? 1 : 0;
+#pragma omp barrier
+    any = std::find(rebuild_votes_.begin(), rebuild_votes_.end(), std::uint8_t{1}) != rebuild_votes_.end();
+  }
+  body_shares_.start(thread);
+  return any;
+}
 
 void Simulation::team_barrier() {
   const int thread = omp_get_thread_num(), team = omp_get_num_threads();

@@ -250,6 +250,9 @@ class Simulation {
   Share pair_share() const;  // the bodies whose pairs it computes (pair_shares_)
   // A barrier, left out of the thread's busy time.
   void team_barrier();
+  // The same barrier, which also returns whether any thread's `mine` was true (the same
+  // answer on every thread).
+  bool team_vote(bool mine);
   void forget_drift_bounds();  // the shares changed: each thread looks at its bodies again
 
   Model model_;
@@ -317,14 +320,19 @@ class Simulation {
   bool list_changes_ = false, in_step_lists_ = false;  // asked for; filled by the last advance()
   bool failed_step_ = false;  // a step threw part-way (its list rebuild failed)
   bool kick_pending_ = false;  // the last step left its second half-kick (StepEnd)
-  std::vector<std::uint8_t> rebuild_votes_;  // per thread: a body of its share needs a rebuild
+  // Per thread: a body of its share needs a rebuild (team_vote on OpenMP's barrier; its own
+  // barrier carries the votes itself).
+  std::vector<std::uint8_t> rebuild_votes_;
   // Per thread: a bound on how far its share's grains have moved since the list was built
   // (the sum of dt |v|max over the steps since it last looked); one cache line each.
   struct alignas(64) DriftBound {
     double distance = std::numeric_limits<double>::infinity();  // unknown: look
   };
   std::vector<DriftBound> drift_bounds_;
-  double tracer_contact_x_ = 0.0, tracer_contact_y_ = 0.0;
+  // Written by the tracer's owner in every pass, so on a line of their own: the members
+  // just before them are read by every thread in every pass.
+  alignas(64) double tracer_contact_x_ = 0.0;
+  double tracer_contact_y_ = 0.0;
   // The tracer's state at the last sample step inside an advance (kept by the thread whose
   // share holds body 0, between the step's kicks), and the advance's samples so far.
   StepSample tracer_at_sample_;

@@ -23,25 +23,42 @@ class TeamBarrier {
   TeamBarrier(const TeamBarrier&) {}
   TeamBarrier& operator=(const TeamBarrier&) { return *this; }
 
+  // The generation's word after `generation`: a count above the lowest bit, which holds the
+  // barrier's vote. It always differs from the word before (also where the count wraps).
+  static constexpr unsigned next(unsigned generation, bool any) { return ((generation >> 1) + 1u) << 1 | (any ? 1u : 0u); }
+
   // Every one of the `team` threads calls it; none returns before all have called it.
-  void wait(int team) {
+  void wait(int team) { (void)wait_any(team, false); }
+
+  // As wait(), and returns whether any thread's `vote` was true: the same answer on every
+  // thread, carried on the barrier's own lines (a vote written to a line of its own before
+  // the barrier and read after it would cost each thread another transfer of that line).
+  bool wait_any(int team, bool vote) {
     const unsigned generation = generation_.load(std::memory_order_acquire);
-    if (arrived_.fetch_add(1, std::memory_order_acq_rel) + 1 == static_cast<unsigned>(team)) {
+    const unsigned mine = 1u + (vote ? kVote : 0u);
+    const unsigned now = arrived_.fetch_add(mine, std::memory_order_acq_rel) + mine;
+    if ((now & kCount) == static_cast<unsigned>(team)) {
       // No thread touches the count again before it sees the new generation.
       arrived_.store(0, std::memory_order_relaxed);
+      const bool any = (now & ~kCount) != 0;
       // seq_cst, not release: notify_all first loads a count of sleepers, and a release
       // store may still sit in this core's store buffer when that load runs (x86 lets a
       // later load pass an earlier store), so a thread that went to sleep on the old
       // generation in between would never be woken.
-      generation_.store(generation + 1, std::memory_order_seq_cst);
+      generation_.store(next(generation, any), std::memory_order_seq_cst);
       generation_.notify_all();  // a system call only if a thread sleeps on it
-      return;
+      return any;
     }
-    if (spin_until([&] { return generation_.load(std::memory_order_acquire) != generation; })) return;
-    while (generation_.load(std::memory_order_acquire) == generation) generation_.wait(generation, std::memory_order_acquire);
+    unsigned seen = generation;
+    if (!spin_until([&] { return (seen = generation_.load(std::memory_order_acquire)) != generation; }))
+      while ((seen = generation_.load(std::memory_order_acquire)) == generation)
+        generation_.wait(generation, std::memory_order_acquire);
+    return (seen & 1u) != 0;
   }
 
  private:
+  // The arrivals' word: the count in the low 16 bits, the true votes above them.
+  static constexpr unsigned kCount = 0xffffu, kVote = 0x10000u;
   // On lines of their own: the arrivals write one, the spinning threads read the other.
   alignas(64) std::atomic<unsigned> arrived_{0};
   alignas(64) std::atomic<unsigned> generation_{0};

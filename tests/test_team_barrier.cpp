@@ -57,3 +57,41 @@ TEST(TeamBarrier, SleepingThreadsAreWoken) {
   // waited for something else (a timer or another arrival) to wake it.
   EXPECT_LT(std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count(), 20.0);
 }
+
+TEST(TeamBarrier, EveryThreadGetsTheOrOfTheVotes) {
+  // Each round each thread votes by a fixed hash of (round, thread), so that rounds with no
+  // vote, one vote and every vote all occur; every thread must get the OR of the round's
+  // votes. One thread is 2 ms late in every 50th round, so that the others sleep on the
+  // generation and read the vote from the word that wakes them.
+  for (const int team : {2, 3, 4}) {
+    const long rounds = team == 2 ? 20000 : 400;
+    auto votes = [](long r, int t) { return ((static_cast<unsigned long>(r) * 2654435761u + static_cast<unsigned>(t) * 40503u) >> 7) % 5 == 0; };
+    TeamBarrier barrier;
+    long wrong = 0, any_rounds = 0;
+#pragma omp parallel num_threads(team) reduction(+ : wrong, any_rounds)
+    {
+      const int t = omp_get_thread_num(), got = omp_get_num_threads();
+      for (long r = 0; r < rounds; ++r) {
+        if (t == got - 1 && r % 50 == 0) std::this_thread::sleep_for(std::chrono::microseconds(2000));
+        bool expected = false;
+        for (int u = 0; u < got; ++u) expected = expected || votes(r, u);
+        const bool any = barrier.wait_any(got, votes(r, t));
+        wrong += any != expected;
+        if (t == 0) any_rounds += any;
+      }
+    }
+    EXPECT_EQ(wrong, 0) << team << " threads";
+    EXPECT_GT(any_rounds, 0) << team << " threads: no round had a vote";
+    EXPECT_LT(any_rounds, rounds) << team << " threads: every round had a vote";
+  }
+}
+
+TEST(TeamBarrier, TheGenerationWordAlwaysChanges) {
+  // The waiters spin until the word differs from the one they saw: it must, for either vote,
+  // from any word, the wrap-around of the count included; its low bit is the vote.
+  for (const unsigned g : {0u, 1u, 2u, 3u, 0x7ffffffeu, 0x7fffffffu, 0xfffffffeu, 0xffffffffu})
+    for (const bool vote : {false, true}) {
+      EXPECT_NE(TeamBarrier::next(g, vote), g) << g;
+      EXPECT_EQ(TeamBarrier::next(g, vote) & 1u, vote ? 1u : 0u) << g;
+    }
+}
