@@ -413,7 +413,8 @@ bool Simulation::force_pass(AfterForces next, std::uint64_t pass) {
     }
   }
   // Every thread waits, one with no bodies too: after this pass's waits every thread has
-  // read the last pass's rebuild votes and samples, so none may be overwritten.
+  // read the last pass's samples (and, on OpenMP's barrier, its rebuild_votes_), so none may
+  // be overwritten.
   if (!waited) wait_for_early_pairs(pass);
   // The pair share's pairs above the body share's (all early), after the chunks': in order.
   if (changed && listed_to > p) list_pair_changes(p, listed_to, *changed);
@@ -668,7 +669,7 @@ bool Simulation::drift_vote(Share share, double fastest) {
   // its skin less a grain's half skin. Each thread votes for its own bodies (the tracer's
   // owner for the tracer) before the barrier: a rebuild after it renews the reference
   // positions, so no thread may read them once another could be rebuilding. Every thread
-  // then counts the same votes and returns the same answer.
+  // then gets the same OR of the votes (team_vote) and returns the same answer.
   const double half_skin = 0.5 * contacts_.skin();
   bool moved = false;
   // The grains' displacements are looked at only when the share's drift bound could have
@@ -718,6 +719,7 @@ void Simulation::advance(long steps, StepEnd end, long sample_every) {
   pair_forces_known_ = true;
   const bool plate = model_.has_plate_friction();
   const bool first_finishes_kick = kick_pending_, complete = end == StepEnd::complete;
+  // For team_vote on OpenMP's barrier: a thread OpenMP did not give votes 0.
   rebuild_votes_.assign(static_cast<std::size_t>(threads_), 0);
   in_step_lists_ = list_changes_;
   listed_from_ = step_ + 1;
@@ -821,17 +823,6 @@ bool Simulation::team_vote(bool mine) {
   }
   body_shares_.start(thread);
   return any;
-}
-
-void Simulation::team_barrier() {
-  const int thread = omp_get_thread_num(), team = omp_get_num_threads();
-  body_shares_.stop(thread);
-  if (team <= cpus_) {
-    barrier_.wait(team);
-  } else {
-#pragma omp barrier
-  }
-  body_shares_.start(thread);
 }
 
 void Simulation::set_threads(int threads) {

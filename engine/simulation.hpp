@@ -248,10 +248,8 @@ class Simulation {
   void require_complete(const char* what) const;
   Share own_share() const;   // the calling thread's bodies (body_shares_)
   Share pair_share() const;  // the bodies whose pairs it computes (pair_shares_)
-  // A barrier, left out of the thread's busy time.
-  void team_barrier();
-  // The same barrier, which also returns whether any thread's `mine` was true (the same
-  // answer on every thread).
+  // A barrier of the team, left out of the thread's busy time, that returns whether any
+  // thread's `mine` was true (the same answer on every thread).
   bool team_vote(bool mine);
   void forget_drift_bounds();  // the shares changed: each thread looks at its bodies again
 
@@ -329,8 +327,8 @@ class Simulation {
     double distance = std::numeric_limits<double>::infinity();  // unknown: look
   };
   std::vector<DriftBound> drift_bounds_;
-  // Written by the tracer's owner in every pass, so on a line of their own: the members
-  // just before them are read by every thread in every pass.
+  // Written by the tracer's owner in every pass, so on a line of their own: drift_bounds_
+  // just before them is read by every thread in every pass.
   alignas(64) double tracer_contact_x_ = 0.0;
   double tracer_contact_y_ = 0.0;
   // The tracer's state at the last sample step inside an advance (kept by the thread whose

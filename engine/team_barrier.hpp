@@ -11,6 +11,7 @@
 // barrier's flush does.
 #pragma once
 #include <atomic>
+#include <cassert>
 
 #include "engine/spin_wait.hpp"
 
@@ -34,6 +35,7 @@ class TeamBarrier {
   // thread, carried on the barrier's own lines (a vote written to a line of its own before
   // the barrier and read after it would cost each thread another transfer of that line).
   bool wait_any(int team, bool vote) {
+    assert(team > 0 && static_cast<unsigned>(team) <= kCount);  // the count's 16 bits
     const unsigned generation = generation_.load(std::memory_order_acquire);
     const unsigned mine = 1u + (vote ? kVote : 0u);
     const unsigned now = arrived_.fetch_add(mine, std::memory_order_acq_rel) + mine;

@@ -59,36 +59,42 @@ TEST(TeamBarrier, SleepingThreadsAreWoken) {
 }
 
 TEST(TeamBarrier, EveryThreadGetsTheOrOfTheVotes) {
-  // Each round each thread votes by a fixed hash of (round, thread), so that rounds with no
-  // vote, one vote and every vote all occur; every thread must get the OR of the round's
-  // votes. One thread is 2 ms late in every 50th round, so that the others sleep on the
-  // generation and read the vote from the word that wakes them.
+  // Thread t votes bit t of r / 7 in round r, so every combination of votes (none, each one
+  // alone, several, all) comes in runs of 7 rounds; every thread must get the OR of the
+  // round's votes. One thread is 2 ms late in every 50th round, so that the others sleep on
+  // the generation and read the vote from the word that wakes them.
   for (const int team : {2, 3, 4}) {
     const long rounds = team == 2 ? 20000 : 400;
-    auto votes = [](long r, int t) { return ((static_cast<unsigned long>(r) * 2654435761u + static_cast<unsigned>(t) * 40503u) >> 7) % 5 == 0; };
+    auto votes = [](long r, int t) { return (((r / 7) >> t) & 1) != 0; };
     TeamBarrier barrier;
-    long wrong = 0, any_rounds = 0;
-#pragma omp parallel num_threads(team) reduction(+ : wrong, any_rounds)
+    long wrong = 0, none = 0, one = 0, all = 0;
+#pragma omp parallel num_threads(team) reduction(+ : wrong, none, one, all)
     {
       const int t = omp_get_thread_num(), got = omp_get_num_threads();
       for (long r = 0; r < rounds; ++r) {
         if (t == got - 1 && r % 50 == 0) std::this_thread::sleep_for(std::chrono::microseconds(2000));
-        bool expected = false;
-        for (int u = 0; u < got; ++u) expected = expected || votes(r, u);
+        int voters = 0;
+        for (int u = 0; u < got; ++u) voters += votes(r, u);
         const bool any = barrier.wait_any(got, votes(r, t));
-        wrong += any != expected;
-        if (t == 0) any_rounds += any;
+        wrong += any != (voters > 0);
+        if (t == 0) {
+          none += voters == 0;
+          one += voters == 1;
+          all += voters == got;
+        }
       }
     }
     EXPECT_EQ(wrong, 0) << team << " threads";
-    EXPECT_GT(any_rounds, 0) << team << " threads: no round had a vote";
-    EXPECT_LT(any_rounds, rounds) << team << " threads: every round had a vote";
+    EXPECT_GT(none, 0) << team << " threads";
+    EXPECT_GT(one, 0) << team << " threads";
+    EXPECT_GT(all, 0) << team << " threads";
   }
 }
 
 TEST(TeamBarrier, TheGenerationWordAlwaysChanges) {
   // The waiters spin until the word differs from the one they saw: it must, for either vote,
   // from any word, the wrap-around of the count included; its low bit is the vote.
+  static_assert(TeamBarrier::next(0xffffffffu, true) != 0xffffffffu && TeamBarrier::next(0xfffffffeu, false) != 0xfffffffeu);
   for (const unsigned g : {0u, 1u, 2u, 3u, 0x7ffffffeu, 0x7fffffffu, 0xfffffffeu, 0xffffffffu})
     for (const bool vote : {false, true}) {
       EXPECT_NE(TeamBarrier::next(g, vote), g) << g;
