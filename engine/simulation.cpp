@@ -86,6 +86,17 @@ void Simulation::rebuild_contacts(bool after_drift) {
   }
   contacts_.rebuild(bodies_, model_, has_tracer_, skin);
   ++list_serial_;  // every thread's early pairs are found again
+  {
+    const std::uint32_t* first = contacts_.first.data();
+    const long pairs = static_cast<long>(contacts_.size()), n = static_cast<long>(bodies_.size());
+    block_first_pair_.resize(static_cast<std::size_t>(sum_blocks(n)) + 1);
+    long q = 0;
+    for (std::size_t b = 0; b < block_first_pair_.size(); ++b) {
+      const auto id = static_cast<std::uint32_t>(std::min(n, static_cast<long>(b) * kSumBlock));
+      while (q < pairs && first[q] < id) ++q;
+      block_first_pair_[b] = q;
+    }
+  }
   built_at_step_ = step_now_;
   for (DriftBound& d : drift_bounds_) d.distance = 0.0;  // every body is at its reference
   const std::size_t pairs = contacts_.size();
@@ -289,6 +300,10 @@ long Simulation::first_pair_of(long body, long from) const {
   const std::uint32_t* first = contacts_.first.data();
   const long pairs = static_cast<long>(contacts_.size());
   const auto id = static_cast<std::uint32_t>(body);
+  // max: where `from` is above the table's answer, no first body below `body` lies at or
+  // after it, so the search from it would stop at once.
+  if (body >= static_cast<long>(bodies_.size())) return pairs;
+  if (body % kSumBlock == 0) return std::max(from, block_first_pair_[static_cast<std::size_t>(body / kSumBlock)]);
   // Galloping from `from`: the answer is near it in a pass, and a search over the whole
   // list would miss the cache at each probe.
   long low = from, step = 1;

@@ -235,7 +235,8 @@ class Simulation {
   template <bool Friction> void pair_forces(long begin, long end);
   void list_pair_changes(long begin, long end, std::vector<ContactChange>& out) const;
   // The index of the body's first pair as first body (of the first pair after it if none);
-  // `from` is a pair index not above the answer.
+  // `from` is a pair index not above the answer. From block_first_pair_ for a body that
+  // starts a block (every share and chunk end), else a search from `from`.
   long first_pair_of(long body, long from = 0) const;
   // Per body, its pair forces by ascending partner id, then walls and torque.
   template <bool Friction, bool Walls> [[gnu::noinline]] void gather_forces(long begin, long end);
@@ -289,6 +290,10 @@ class Simulation {
   long prefetch_pairs_from_ = kPrefetchPairsFrom;
   long step_ = 0;
   ContactList contacts_;
+  // Per block of kSumBlock bodies, and one more for the end: the index of its first body's
+  // first pair (first_pair_of), found at each list build. At 971k grains each chunk's search
+  // for it missed the cache at every probe: 1.5% of a step.
+  std::vector<long> block_first_pair_;
   long step_now_ = 0, built_at_step_ = 0;  // the step of the rebuild under way, and of the last one
   // Per-pair force buffer (canonical pair order), gathered per body in a fixed order.
   PageArray<double> pair_fx_, pair_fy_, pair_ft_;
