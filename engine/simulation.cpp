@@ -1155,7 +1155,7 @@ std::size_t Simulation::memory_bytes() const {
                         c.reference_y(), c.reference_image_x(), c.reference_image_y()) +
          capacity_bytes(pair_fx_, pair_fy_, pair_ft_, wall_spring_bottom_, wall_spring_top_, block_wall_fx_, block_plate_fx_,
                         block_px_, block_py_,
-                        wall_touching_, kick_class_, kick_factors_);
+                        wall_touching_, kick_class_, kick_factors_, block_first_pair_);
 }
 
 }  // namespace dragsim
