@@ -300,9 +300,9 @@ long Simulation::first_pair_of(long body, long from) const {
   const std::uint32_t* first = contacts_.first.data();
   const long pairs = static_cast<long>(contacts_.size());
   const auto id = static_cast<std::uint32_t>(body);
+  if (body >= static_cast<long>(bodies_.size())) return pairs;
   // max: where `from` is above the table's answer, no first body below `body` lies at or
   // after it, so the search from it would stop at once.
-  if (body >= static_cast<long>(bodies_.size())) return pairs;
   if (body % kSumBlock == 0) return std::max(from, block_first_pair_[static_cast<std::size_t>(body / kSumBlock)]);
   // Galloping from `from`: the answer is near it in a pass, and a search over the whole
   // list would miss the cache at each probe.
