@@ -368,6 +368,7 @@ bool Simulation::force_pass(AfterForces next, std::uint64_t pass) {
   static const std::vector<std::pair<long, long>> none;
   const std::vector<std::pair<long, long>>* early = &none;
   long p, first = share.begin, last = share.end, listed_to = -1;
+  long skip_until = -1;  // the first chunk's pairs below it were computed ahead (Headstart)
   if (alone) {
     p = first_pair_of(share.begin);
   } else {
@@ -378,6 +379,9 @@ bool Simulation::force_pass(AfterForces next, std::uint64_t pass) {
     first = std::clamp(share.begin, pairs.begin, pairs.end);
     last = std::clamp(share.end, pairs.begin, pairs.end);
     p = first_pair_of(first);
+    Headstart& h = headstarts_[thread_index()];
+    if (h.pass == pass && h.from == p) skip_until = h.until;
+    h.pass = 0;
     // The pair share's pairs below the body share's are all early: listed first, in order.
     if (changed) list_pair_changes(first_pair_of(pairs.begin), p, *changed);
     listed_to = first_pair_of(pairs.end, p);
@@ -386,7 +390,7 @@ bool Simulation::force_pass(AfterForces next, std::uint64_t pass) {
   auto pairs_below = [&](long end) {
     // A chunk below the pair share (first_pair_of needs an answer not below p) has none.
     const long q = std::min(end, last) <= first ? p : first_pair_of(std::min(end, last), p);
-    for (long from = p; from < q;) {
+    for (long from = std::max(p, skip_until); from < q;) {
       while (run < early->size() && (*early)[run].second <= from) ++run;
       if (run < early->size() && (*early)[run].first <= from) { from = (*early)[run].second; continue; }
       const long to = run < early->size() ? std::min(q, (*early)[run].first) : q;
@@ -433,7 +437,8 @@ bool Simulation::force_pass(AfterForces next, std::uint64_t pass) {
   if (!waited) wait_for_early_pairs(pass);
   // The pair share's pairs above the body share's (all early), after the chunks': in order.
   if (changed && listed_to > p) list_pair_changes(p, listed_to, *changed);
-  return (next == AfterForces::kick_drift || next == AfterForces::sampled_kick_drift) && drift_vote(share, fastest);
+  return (next == AfterForces::kick_drift || next == AfterForces::sampled_kick_drift) &&
+         drift_vote(share, fastest, pass + 1);
 }
 
 // Every run of the thread's pair share's pairs that has a body outside its body share:
@@ -677,7 +682,7 @@ double Simulation::kick_drift(long begin, long end) {
 // The Verlet-skin check after the share's drift (`fastest`: its grains' largest v^2 in it).
 // Returns true when some body has moved more than half the skin since the last list
 // rebuild (max is exact in any order, so this never depends on threads).
-bool Simulation::drift_vote(Share share, double fastest) {
+bool Simulation::drift_vote(Share share, double fastest, std::uint64_t next_pass) {
   const double dt = model_.dt;
   const long first_grain = has_tracer_ ? 1 : 0;
   // Two grains closing by half the skin each could touch; so could the tracer closing by
@@ -705,7 +710,69 @@ bool Simulation::drift_vote(Share share, double fastest) {
     const double tracer_reach = contacts_.tracer_skin() - half_skin;
     moved = moved || largest_squared_drift(0, 1) > tracer_reach * tracer_reach;
   }
+  prepare_headstart(next_pass);
   return team_vote(moved);
+}
+
+void Simulation::prepare_headstart(std::uint64_t pass) {
+  const int team = omp_get_num_threads();
+  if (!use_headstart_ || team == 1 || team > cpus_ || team != threads_) return;
+  // The first chunk's pairs as force_pass finds them (the shares and the list are those of
+  // the next pass unless the vote asks for a rebuild, and then the head start is undone).
+  const Share share = own_share(), pairs = pair_share();
+  Headstart& h = headstarts_[thread_index()];
+  h.early = &early_pairs(share, pairs);
+  const long first = std::clamp(share.begin, pairs.begin, pairs.end), last = std::clamp(share.end, pairs.begin, pairs.end);
+  const long chunk_end = std::min(std::min(share.end, share.begin + pass_chunk_), last);
+  h.from = h.until = first_pair_of(first);
+  h.end = chunk_end <= first ? h.from : first_pair_of(chunk_end, h.from);
+  h.run = 0;
+  h.spring.clear();
+  h.touching.clear();
+  h.pass = pass;
+}
+
+bool Simulation::headstart_some() {
+  Headstart& h = headstarts_[thread_index()];
+  if (h.pass == 0 || h.until >= h.end) return false;
+  const long from = h.until, to = std::min(h.end, from + kHeadstartPairs);
+  h.spring.insert(h.spring.end(), contacts_.tangential_spring.data() + from, contacts_.tangential_spring.data() + to);
+  h.touching.insert(h.touching.end(), contacts_.touching.data() + from, contacts_.touching.data() + to);
+  const std::vector<std::pair<long, long>>& early = *h.early;
+  const bool friction = model_.frictional_grains();
+  for (long a = from; a < to;) {
+    while (h.run < early.size() && early[h.run].second <= a) ++h.run;
+    if (h.run < early.size() && early[h.run].first <= a) {
+      a = early[h.run].second;
+      continue;
+    }
+    const long b = h.run < early.size() ? std::min(to, early[h.run].first) : to;
+    if (friction) pair_forces<true>(a, b);
+    else pair_forces<false>(a, b);
+    a = b;
+  }
+  h.until = to;
+  h.pairs += to - from;
+  return true;
+}
+
+void Simulation::undo_headstart() {
+  Headstart& h = headstarts_[thread_index()];
+  if (h.pass != 0 && h.until > h.from) {
+    std::copy(h.spring.begin(), h.spring.end(), contacts_.tangential_spring.data() + h.from);
+    std::copy(h.touching.begin(), h.touching.end(), contacts_.touching.data() + h.from);
+    ++h.undone;
+  }
+  h.pass = 0;
+}
+
+Simulation::HeadstartCounts Simulation::headstart_counts() const {
+  HeadstartCounts c;
+  for (const Headstart& h : headstarts_) {
+    c.pairs += h.pairs;
+    c.undone += h.undone;
+  }
+  return c;
 }
 
 void Simulation::forget_drift_bounds() {
@@ -759,7 +826,7 @@ void Simulation::advance(long steps, StepEnd end, long sample_every) {
                                              : kick_drift<true, false>(share.begin, share.end);
     else fastest = first_finishes_kick ? kick_drift<false, true>(share.begin, share.end)
                                        : kick_drift<false, false>(share.begin, share.end);
-    bool moved = drift_vote(share, fastest);
+    bool moved = drift_vote(share, fastest, first_pass);
     for (long s = 0;; ++s) {
       // Step s has drifted.
       if (moved) {
@@ -830,7 +897,20 @@ bool Simulation::team_vote(bool mine) {
   body_shares_.stop(thread);
   bool any;
   if (team <= cpus_) {
-    any = barrier_.wait_any(team, mine);
+    bool working = false;  // the head start is work: its clock runs from its first pairs to its last
+    any = barrier_.wait_any(team, mine, [&] {
+      if (!working) body_shares_.start(thread);
+      working = headstart_some();
+      if (!working) body_shares_.stop(thread);
+      return working;
+    });
+    if (working) body_shares_.stop(thread);
+    if (any) {
+      undo_headstart();
+      // The rebuild reads every pair's spring: no thread may still be in its head start
+      // (the barrier can open during one) or be putting one back.
+      barrier_.wait(team);
+    }
   } else {
     rebuild_votes_[static_cast<std::size_t>(thread)] = mine ? 1 : 0;
 #pragma omp barrier
@@ -848,6 +928,7 @@ void Simulation::set_threads(int threads) {
   forget_drift_bounds();
   pass_flags_.resize(static_cast<std::size_t>(threads_));
   early_pairs_.resize(static_cast<std::size_t>(threads_));
+  headstarts_.resize(static_cast<std::size_t>(threads_));
 }
 
 void Simulation::fix_thread_shares(const std::vector<long>& cuts, const std::vector<long>& pair_cuts) {

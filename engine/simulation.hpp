@@ -137,6 +137,15 @@ class Simulation {
   // Bodies per chunk of a step's force pass (advance()), in blocks of kSumBlock. The bits
   // are the same for any size: tests cut the pass into many pieces with small chunks.
   void set_pass_chunk(long blocks);
+  // Whether a team thread that waits at a step's vote computes its next pass's first pairs
+  // meanwhile (Headstart; on by default). The bits are the same either way.
+  void set_headstart(bool on) { use_headstart_ = on; }
+  // Since construction: pairs computed ahead by waiting threads, and head starts put back
+  // before a rebuild (tests check that both happen).
+  struct HeadstartCounts {
+    long pairs = 0, undone = 0;
+  };
+  HeadstartCounts headstart_counts() const;
   // 32 blocks (2048 bodies, about 0.5 MB of a step's data) was the fastest of 512 to 8192
   // bodies and the whole share at 971k grains on one thread (tests/bench/profile.md).
   static constexpr long kDefaultPassChunkBlocks = 32;
@@ -245,13 +254,22 @@ class Simulation {
   template <bool PlateFriction, bool FinishPendingKick> double kick_drift(long begin, long end);
   // Whether some body has moved far enough for a list rebuild; every thread of the team
   // calls it (a barrier) and gets the same answer.
-  bool drift_vote(Share share, double fastest);
+  // `next_pass` numbers the pass that follows (its first pairs may get a head start).
+  bool drift_vote(Share share, double fastest, std::uint64_t next_pass);
   void require_complete(const char* what) const;
   Share own_share() const;   // the calling thread's bodies (body_shares_)
   Share pair_share() const;  // the bodies whose pairs it computes (pair_shares_)
   // A barrier of the team, left out of the thread's busy time, that returns whether any
   // thread's `mine` was true (the same answer on every thread).
   bool team_vote(bool mine);
+  // The calling thread's next pass (`pass`) begins with its first chunk's pairs: makes ready
+  // its head start on them (Headstart) for the wait at the vote.
+  void prepare_headstart(std::uint64_t pass);
+  // Computes up to kHeadstartPairs more of those pairs; false when none is left.
+  bool headstart_some();
+  // The head start's pairs as they were before it (a rebuild follows, which must carry
+  // their springs over as the pass left them).
+  void undo_headstart();
   void forget_drift_bounds();  // the shares changed: each thread looks at its bodies again
 
   Model model_;
@@ -275,6 +293,27 @@ class Simulation {
     long list = -1;                      // and the list (list_serial_)
   };
   std::vector<EarlyPairs> early_pairs_;
+  // Per thread: a head start on the next pass. A thread that reaches the vote's barrier
+  // before the others computes, while it waits, the first pairs of its next pass's first
+  // chunk (those that read only its own bodies, whose drift is done: not the early runs).
+  // Its next pass then starts after them. The threads' busy times vary from step to step
+  // by several microseconds (the lines that cross at the cuts), and a barrier makes every
+  // step as long as its slowest thread's; the head start fills that wait with work. If the
+  // vote asks for a rebuild, the pairs' springs and flags are put back first (undo_headstart),
+  // since the rebuild carries the springs into the new list. The bits are the same: the
+  // same pairs are computed from the same state, only earlier.
+  struct alignas(64) Headstart {
+    std::uint64_t pass = 0;  // the pass they are for (0: none)
+    long from = 0, until = 0, end = 0;  // pairs [from, until) done, less the early runs; up to end
+    const std::vector<std::pair<long, long>>* early = nullptr;  // the early runs, skipped
+    std::size_t run = 0;                                        // the first not below `until`
+    std::vector<double> spring;         // [from, until) as they were, for undo_headstart
+    std::vector<std::uint8_t> touching;
+    long pairs = 0, undone = 0;         // counts for headstart_counts()
+  };
+  static constexpr long kHeadstartPairs = 64;  // per call of headstart_some: about 0.2 us
+  std::vector<Headstart> headstarts_;
+  bool use_headstart_ = true;
   long list_serial_ = 0;  // counts list rebuilds, for early_pairs()
   // Per thread: the number of the last pass whose early pairs it has done; one line each.
   std::vector<PassFlag> pass_flags_;

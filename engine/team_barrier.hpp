@@ -34,7 +34,13 @@ class TeamBarrier {
   // As wait(), and returns whether any thread's `vote` was true: the same answer on every
   // thread, carried on the barrier's own lines (a vote written to a line of its own before
   // the barrier and read after it would cost each thread another transfer of that line).
-  bool wait_any(int team, bool vote) {
+  bool wait_any(int team, bool vote) { return wait_any(team, vote, [] { return false; }); }
+
+  // As wait_any(team, vote), and a thread that has to wait calls idle() until the barrier
+  // opens or idle() returns false (it has no more work), then spins as wait() does. So idle()
+  // should return within a microsecond or so: the barrier may open during a call.
+  template <class Idle>
+  bool wait_any(int team, bool vote, Idle idle) {
     assert(team > 0 && static_cast<unsigned>(team) <= kCount);  // the count's 16 bits
     const unsigned generation = generation_.load(std::memory_order_acquire);
     const unsigned mine = 1u + (vote ? kVote : 0u);
@@ -52,6 +58,9 @@ class TeamBarrier {
       return any;
     }
     unsigned seen = generation;
+    while ((seen = generation_.load(std::memory_order_acquire)) == generation && idle()) {
+    }
+    if (seen != generation) return (seen & 1u) != 0;
     if (!spin_until([&] { return (seen = generation_.load(std::memory_order_acquire)) != generation; }))
       while ((seen = generation_.load(std::memory_order_acquire)) == generation)
         generation_.wait(generation, std::memory_order_acquire);

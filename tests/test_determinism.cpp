@@ -641,6 +641,61 @@ TEST(Determinism, ForcePassChunksNeverChangeTheBits) {
   EXPECT_THROW(sim.set_pass_chunk(0), std::invalid_argument);
 }
 
+// A team thread that reaches a step's vote before the others computes its next pass's first
+// pairs while it waits (Simulation::Headstart), and puts them back when the vote asks for a
+// rebuild. Neither may change a bit: with list rebuilds every few dozen steps, contact
+// changes listed, and stretches that end complete or with the kick pending.
+TEST(Determinism, HeadStartWhileWaitingAtTheVoteNeverChangesTheBits) {
+  if (omp_get_num_procs() < 2) GTEST_SKIP() << "a team spins at its own barrier only with a CPU per thread";
+  Lcg rng(4242);
+  long undone = 0;
+  for (const CiScene& scene : ci_scenes()) {
+    const Scenario s = rebuilding_scenario(scene);
+    const SceneSetup setup = build_scene(s, "");
+    Simulation reference(s.model(), setup.bodies, setup.has_tracer, 1);
+    Simulation team(s.model(), setup.bodies, setup.has_tracer, 2);
+    Simulation small_chunks(s.model(), setup.bodies, setup.has_tracer, 2);
+    Simulation without(s.model(), setup.bodies, setup.has_tracer, 2);
+    small_chunks.set_pass_chunk(1);  // a head start of one block's pairs, often used up
+    without.set_headstart(false);
+    for (Simulation* sim : {&reference, &team, &small_chunks, &without}) sim->list_contact_changes(true);
+    std::vector<ContactChange> a, b, c;
+    while (reference.step_count() < 2000) {
+      const long steps = 1 + rng.next(40);
+      const StepEnd end = rng.next(3) == 0 ? StepEnd::complete : StepEnd::kick_pending;
+      const long from = reference.step_count() + 1;
+      for (Simulation* sim : {&reference, &team, &small_chunks, &without}) sim->advance(steps, end);
+      for (long step = from; step <= reference.step_count(); ++step) {
+        reference.contact_changes(step, a);
+        team.contact_changes(step, b);
+        small_chunks.contact_changes(step, c);
+        ASSERT_TRUE(same_changes(a, b)) << scene.name << ", step " << step;
+        ASSERT_TRUE(same_changes(a, c)) << scene.name << ", one-block chunks, step " << step;
+      }
+      if (end == StepEnd::complete) {
+        const std::uint64_t digest = reference.state_digest();
+        ASSERT_EQ(digest, team.state_digest()) << scene.name << ", step " << reference.step_count();
+        ASSERT_EQ(digest, small_chunks.state_digest()) << scene.name << ", one-block chunks, step " << reference.step_count();
+        ASSERT_EQ(digest, without.state_digest()) << scene.name << ", no head start, step " << reference.step_count();
+      }
+    }
+    team.complete_kick();
+    reference.complete_kick();
+    EXPECT_EQ(reference.state_digest(), team.state_digest()) << scene.name;
+    EXPECT_GT(team.contacts().rebuild_count(), 20) << scene.name << ": too few list rebuilds to undo a head start";
+    EXPECT_GT(team.headstart_counts().pairs, 0) << scene.name << ": no thread computed a pair while it waited";
+    EXPECT_GT(small_chunks.headstart_counts().pairs, 0) << scene.name;
+    EXPECT_EQ(without.headstart_counts().pairs, 0) << scene.name;
+    std::printf("%s: %ld rebuilds; head starts %ld pairs, %ld undone; one-block chunks %ld pairs, %ld undone\n",
+                scene.name, team.contacts().rebuild_count(), team.headstart_counts().pairs,
+                team.headstart_counts().undone, small_chunks.headstart_counts().pairs, small_chunks.headstart_counts().undone);
+    undone += team.headstart_counts().undone + small_chunks.headstart_counts().undone;
+  }
+  // Whether a waiting thread had begun when a rebuild was voted depends on timing; over some
+  // hundred rebuilds in all it does (typically in most of them).
+  EXPECT_GT(undone, 0) << "no head start was put back before a rebuild";
+}
+
 namespace {
 std::uint64_t bits(double v) {
   std::uint64_t u;

@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 #include <omp.h>
 
+#include <atomic>
 #include <chrono>
 #include <thread>
 #include <vector>
@@ -100,4 +101,51 @@ TEST(TeamBarrier, TheGenerationWordAlwaysChanges) {
       EXPECT_NE(TeamBarrier::next(g, vote), g) << g;
       EXPECT_EQ(TeamBarrier::next(g, vote) & 1u, vote ? 1u : 0u) << g;
     }
+}
+
+TEST(TeamBarrier, AWaitingThreadWorksUntilTheBarrierOpens) {
+  // The engine's head start (Simulation::Headstart): a thread that waits calls idle() between
+  // its looks at the barrier. Thread 1 sleeps 200 us before it arrives in every round, so
+  // thread 0 waits, and its idle() has units of a few hundred ns of work: 5000 (more than the
+  // wait) or 10 (fewer, after which it must still wait). Thread 0 must never pass before
+  // thread 1 has arrived, must work in its waits, and must get the OR of the votes; the last
+  // arrival never calls idle(). The counts of rounds allow a few in which the host kept
+  // thread 0 from running for 200 us (it then arrives last and does not wait).
+  for (const long units : {5000L, 10L}) {
+    TeamBarrier barrier;
+    long wrong = 0, worked_rounds = 0, idle_rounds_of_last = 0, early_passes = 0;
+    std::atomic<long> arrived_late{0};
+#pragma omp parallel num_threads(2) reduction(+ : wrong, worked_rounds, idle_rounds_of_last, early_passes)
+    {
+      const int t = omp_get_thread_num(), got = omp_get_num_threads();
+      for (long r = 0; r < 50 && got == 2; ++r) {
+        long left = units, done = 0;
+        if (t == 1) {
+          std::this_thread::sleep_for(std::chrono::microseconds(200));
+          arrived_late.store(r + 1, std::memory_order_release);
+        }
+        const bool vote = t == 1 && r % 3 == 0;
+        const bool any = barrier.wait_any(got, vote, [&] {
+          ++done;
+          if (left == 0) return false;
+          --left;
+          volatile double x = 1.0;
+          for (int k = 0; k < 200; ++k) x = x * 1.0000001;  // a few hundred ns of work
+          return true;
+        });
+        wrong += any != (r % 3 == 0);
+        if (t == 0) {
+          worked_rounds += done > 0;
+          early_passes += arrived_late.load(std::memory_order_acquire) != r + 1;  // passed before thread 1 came
+        } else {
+          idle_rounds_of_last += done > 0;
+        }
+        barrier.wait(got);
+      }
+    }
+    EXPECT_EQ(wrong, 0) << units << " units";
+    EXPECT_EQ(early_passes, 0) << units << " units";
+    EXPECT_GE(worked_rounds, 45) << units << " units";
+    EXPECT_LE(idle_rounds_of_last, 5) << units << " units";
+  }
 }

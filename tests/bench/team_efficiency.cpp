@@ -18,7 +18,7 @@
 // Every block steps as `dragsim run` steps: advances of 100 steps (samples every 10, the
 // contact changes listed) and the stability scan (Simulation::health) after each. The
 // event stream's writing and tracer.csv are left out: they are the same work for any team.
-//   [DRAGSIM_TEAM_B=pass_chunk=N|pair_kernel=NAME] dragsim_team_efficiency SCENARIO.toml [INITIAL|-] [rounds] [steps per block]
+//   [DRAGSIM_TEAM_B=pass_chunk=N|pair_kernel=NAME|headstart=on|off] dragsim_team_efficiency SCENARIO.toml [INITIAL|-] [rounds] [steps per block]
 #include <pthread.h>
 #include <sched.h>
 
@@ -115,7 +115,7 @@ int main(int argc, char** argv) try {
   const double n = static_cast<double>(setup.bodies.size());
 
   std::vector<Simulation> engines;
-  // DRAGSIM_TEAM_B=pass_chunk=N or pair_kernel=NAME adds a second team with that setting,
+  // DRAGSIM_TEAM_B=pass_chunk=N, pair_kernel=NAME or headstart=on|off adds a second team with that setting,
   // stepped beside the first in every round (in turn first and second): an A/B in the same
   // minutes. Two instances of one engine differ by about 2% in speed (where their arrays
   // lie), so the two teams swap roles every other round.
@@ -132,13 +132,15 @@ int main(int argc, char** argv) try {
       return false;
     }
   };
-  if (with_b && !((b_key == "pass_chunk" && std::atol(b_value.c_str()) > 0) || (b_key == "pair_kernel" && known_kernel(b_value)))) {
-    std::fprintf(stderr, "DRAGSIM_TEAM_B: '%s' is not pass_chunk=BLOCKS or pair_kernel=scalar|avx2|avx512\n", variant);
+  if (with_b && !((b_key == "pass_chunk" && std::atol(b_value.c_str()) > 0) || (b_key == "pair_kernel" && known_kernel(b_value)) ||
+                 (b_key == "headstart" && (b_value == "on" || b_value == "off")))) {
+    std::fprintf(stderr, "DRAGSIM_TEAM_B: '%s' is not pass_chunk=BLOCKS, pair_kernel=scalar|avx2|avx512 or headstart=on|off\n", variant);
     return 2;
   }
   auto set_variant = [&](Simulation& e, bool on) {
     if (b_key == "pass_chunk") e.set_pass_chunk(on ? std::atol(b_value.c_str()) : Simulation::kDefaultPassChunkBlocks);
     if (b_key == "pair_kernel") e.set_pair_kernel(on ? parse_pair_kernel(b_value.c_str()) : PairKernel::automatic);
+    if (b_key == "headstart") e.set_headstart(on ? b_value == "on" : true);
   };
   engines.reserve(6);
   for (int threads : {2, 1, 1, 1, 1, 2}) engines.emplace_back(model, setup.bodies, setup.has_tracer, threads);
