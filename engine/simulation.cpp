@@ -12,6 +12,7 @@
 #include <algorithm>
 #include <array>
 #include <bit>
+#include <chrono>
 #include <map>
 #include <cmath>
 #include <cstring>
@@ -727,19 +728,38 @@ void Simulation::prepare_headstart(std::uint64_t pass) {
   h.from = h.until = first_pair_of(first);
   h.end = chunk_end <= first ? h.from : first_pair_of(chunk_end, h.from);
   h.run = 0;
-  h.spring.clear();
-  h.touching.clear();
   h.pass = pass;
+}
+
+void Simulation::reserve_headstarts() {
+  if (!use_headstart_ || threads_ == 1 || threads_ > cpus_) return;
+  for (int t = 0; t < threads_; ++t) {
+    const Share share = body_shares_.share(t, threads_), pairs = pair_shares_.share(t, threads_);
+    const long first = std::clamp(share.begin, pairs.begin, pairs.end), last = std::clamp(share.end, pairs.begin, pairs.end);
+    const long chunk_end = std::min(std::min(share.end, share.begin + pass_chunk_), last);
+    const long from = first_pair_of(first), n = chunk_end <= first ? 0 : first_pair_of(chunk_end, from) - from;
+    Headstart& h = headstarts_[static_cast<std::size_t>(t)];
+    if (static_cast<long>(h.spring.size()) >= n) continue;
+    const auto room = static_cast<std::size_t>(n + n / 4 + kHeadstartPairs);  // rebuilds may add pairs
+    for (auto* v : {&h.spring, &h.fx, &h.fy, &h.ft}) v->resize(room);
+    h.touching.resize(room);
+  }
 }
 
 bool Simulation::headstart_some() {
   Headstart& h = headstarts_[thread_index()];
   if (h.pass == 0 || h.until >= h.end) return false;
-  const long from = h.until, to = std::min(h.end, from + kHeadstartPairs);
-  h.spring.insert(h.spring.end(), contacts_.tangential_spring.data() + from, contacts_.tangential_spring.data() + to);
-  h.touching.insert(h.touching.end(), contacts_.touching.data() + from, contacts_.touching.data() + to);
+  const long from = h.until, room = static_cast<long>(h.spring.size()) - (from - h.from);
+  const long to = std::min({h.end, from + kHeadstartPairs, from + room});
+  if (to <= from) return false;
+  const auto at = static_cast<std::ptrdiff_t>(from - h.from);
+  const bool friction = model_.frictional_grains();  // without it there is no pair_ft_
+  std::copy(contacts_.tangential_spring.data() + from, contacts_.tangential_spring.data() + to, h.spring.begin() + at);
+  std::copy(pair_fx_.data() + from, pair_fx_.data() + to, h.fx.begin() + at);
+  std::copy(pair_fy_.data() + from, pair_fy_.data() + to, h.fy.begin() + at);
+  if (friction) std::copy(pair_ft_.data() + from, pair_ft_.data() + to, h.ft.begin() + at);
+  std::copy(contacts_.touching.data() + from, contacts_.touching.data() + to, h.touching.begin() + at);
   const std::vector<std::pair<long, long>>& early = *h.early;
-  const bool friction = model_.frictional_grains();
   for (long a = from; a < to;) {
     while (h.run < early.size() && early[h.run].second <= a) ++h.run;
     if (h.run < early.size() && early[h.run].first <= a) {
@@ -749,18 +769,22 @@ bool Simulation::headstart_some() {
     const long b = h.run < early.size() ? std::min(to, early[h.run].first) : to;
     if (friction) pair_forces<true>(a, b);
     else pair_forces<false>(a, b);
+    h.pairs += b - a;
     a = b;
   }
   h.until = to;
-  h.pairs += to - from;
   return true;
 }
 
 void Simulation::undo_headstart() {
   Headstart& h = headstarts_[thread_index()];
   if (h.pass != 0 && h.until > h.from) {
-    std::copy(h.spring.begin(), h.spring.end(), contacts_.tangential_spring.data() + h.from);
-    std::copy(h.touching.begin(), h.touching.end(), contacts_.touching.data() + h.from);
+    const auto n = static_cast<std::ptrdiff_t>(h.until - h.from);
+    std::copy(h.spring.begin(), h.spring.begin() + n, contacts_.tangential_spring.data() + h.from);
+    std::copy(h.fx.begin(), h.fx.begin() + n, pair_fx_.data() + h.from);
+    std::copy(h.fy.begin(), h.fy.begin() + n, pair_fy_.data() + h.from);
+    if (model_.frictional_grains()) std::copy(h.ft.begin(), h.ft.begin() + n, pair_ft_.data() + h.from);
+    std::copy(h.touching.begin(), h.touching.begin() + n, contacts_.touching.data() + h.from);
     ++h.undone;
   }
   h.pass = 0;
@@ -798,6 +822,7 @@ void Simulation::advance(long steps, StepEnd end, long sample_every) {
   if (sample_every < 0) throw std::invalid_argument("advance: sample_every must be 0 (none) or positive");
   if (sample_every > 0 && (step_ + steps) % sample_every == 0 && end != StepEnd::complete)
     throw std::logic_error("advance: a sample step that ends an advance must end it complete (StepEnd::complete)");
+  reserve_headstarts();  // before any state changes: it may throw std::bad_alloc
   pair_forces_known_ = true;
   const bool plate = model_.has_plate_friction();
   const bool first_finishes_kick = kick_pending_, complete = end == StepEnd::complete;
@@ -897,14 +922,23 @@ bool Simulation::team_vote(bool mine) {
   body_shares_.stop(thread);
   bool any;
   if (team <= cpus_) {
-    bool working = false;  // the head start is work: its clock runs from its first pairs to its last
+    // The head start is work for the balancer, unless a rebuild throws it away.
+    using Clock = std::chrono::steady_clock;
+    const bool timed = body_shares_.balancing();
+    bool working = false;
+    Clock::time_point began{};
+    double worked = 0.0;
+    auto stop_clock = [&] {
+      if (timed) worked += std::chrono::duration<double>(Clock::now() - began).count();
+    };
     any = barrier_.wait_any(team, mine, [&] {
-      if (!working) body_shares_.start(thread);
+      if (!working && timed) began = Clock::now();
       working = headstart_some();
-      if (!working) body_shares_.stop(thread);
+      if (!working) stop_clock();
       return working;
     });
-    if (working) body_shares_.stop(thread);
+    if (working) stop_clock();
+    if (!any && worked > 0.0) body_shares_.add_busy(thread, worked);
     if (any) {
       undo_headstart();
       // The rebuild reads every pair's spring: no thread may still be in its head start

@@ -268,8 +268,10 @@ class Simulation {
   // Computes up to kHeadstartPairs more of those pairs; false when none is left.
   bool headstart_some();
   // The head start's pairs as they were before it (a rebuild follows, which must carry
-  // their springs over as the pass left them).
+  // their springs over as the pass left them, and a failed one leaves the pass's forces).
   void undo_headstart();
+  // Before a team's steps: room in each thread's Headstart for its first chunk's pairs.
+  void reserve_headstarts();
   void forget_drift_bounds();  // the shares changed: each thread looks at its bodies again
 
   Model model_;
@@ -307,9 +309,11 @@ class Simulation {
     long from = 0, until = 0, end = 0;  // pairs [from, until) done, less the early runs; up to end
     const std::vector<std::pair<long, long>>* early = nullptr;  // the early runs, skipped
     std::size_t run = 0;                                        // the first not below `until`
-    std::vector<double> spring;         // [from, until) as they were, for undo_headstart
+    // [from, until) as they were, for undo_headstart: sized outside the team
+    // (reserve_headstarts), so that no step allocates; a head start stops where they end.
+    std::vector<double> spring, fx, fy, ft;
     std::vector<std::uint8_t> touching;
-    long pairs = 0, undone = 0;         // counts for headstart_counts()
+    long pairs = 0, undone = 0;  // counts for headstart_counts()
   };
   static constexpr long kHeadstartPairs = 64;  // per call of headstart_some: about 0.2 us
   std::vector<Headstart> headstarts_;

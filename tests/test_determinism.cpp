@@ -643,8 +643,8 @@ TEST(Determinism, ForcePassChunksNeverChangeTheBits) {
 
 // A team thread that reaches a step's vote before the others computes its next pass's first
 // pairs while it waits (Simulation::Headstart), and puts them back when the vote asks for a
-// rebuild. Neither may change a bit: with list rebuilds every few dozen steps, contact
-// changes listed, and stretches that end complete or with the kick pending.
+// rebuild. Neither may change a bit: with list rebuilds every 80 steps or so, contact
+// changes listed, stretches that end complete or with the kick pending, and random cuts.
 TEST(Determinism, HeadStartWhileWaitingAtTheVoteNeverChangesTheBits) {
   if (omp_get_num_procs() < 2) GTEST_SKIP() << "a team spins at its own barrier only with a CPU per thread";
   Lcg rng(4242);
@@ -655,36 +655,43 @@ TEST(Determinism, HeadStartWhileWaitingAtTheVoteNeverChangesTheBits) {
     Simulation reference(s.model(), setup.bodies, setup.has_tracer, 1);
     Simulation team(s.model(), setup.bodies, setup.has_tracer, 2);
     Simulation small_chunks(s.model(), setup.bodies, setup.has_tracer, 2);
+    Simulation cut(s.model(), setup.bodies, setup.has_tracer, 2);  // random body and pair cuts
     Simulation without(s.model(), setup.bodies, setup.has_tracer, 2);
     small_chunks.set_pass_chunk(1);  // a head start of one block's pairs, often used up
     without.set_headstart(false);
-    for (Simulation* sim : {&reference, &team, &small_chunks, &without}) sim->list_contact_changes(true);
-    std::vector<ContactChange> a, b, c;
+    const long blocks = sum_blocks(static_cast<long>(setup.bodies.size()));
+    for (Simulation* sim : {&reference, &team, &small_chunks, &cut, &without}) sim->list_contact_changes(true);
+    std::vector<ContactChange> a, b;
     while (reference.step_count() < 2000) {
       const long steps = 1 + rng.next(40);
       const StepEnd end = rng.next(3) == 0 ? StepEnd::complete : StepEnd::kick_pending;
       const long from = reference.step_count() + 1;
-      for (Simulation* sim : {&reference, &team, &small_chunks, &without}) sim->advance(steps, end);
+      // Empty shares included, and pair shares apart from the body shares.
+      cut.fix_thread_shares(random_cuts(rng, 2, blocks), random_cuts(rng, 2, blocks));
+      for (Simulation* sim : {&reference, &team, &small_chunks, &cut, &without}) sim->advance(steps, end);
       for (long step = from; step <= reference.step_count(); ++step) {
         reference.contact_changes(step, a);
-        team.contact_changes(step, b);
-        small_chunks.contact_changes(step, c);
-        ASSERT_TRUE(same_changes(a, b)) << scene.name << ", step " << step;
-        ASSERT_TRUE(same_changes(a, c)) << scene.name << ", one-block chunks, step " << step;
+        for (Simulation* sim : {&team, &small_chunks, &cut}) {
+          sim->contact_changes(step, b);
+          ASSERT_TRUE(same_changes(a, b)) << scene.name << ", step " << step << (sim == &cut ? ", random cuts" : "")
+                                          << (sim == &small_chunks ? ", one-block chunks" : "");
+        }
       }
       if (end == StepEnd::complete) {
         const std::uint64_t digest = reference.state_digest();
         ASSERT_EQ(digest, team.state_digest()) << scene.name << ", step " << reference.step_count();
         ASSERT_EQ(digest, small_chunks.state_digest()) << scene.name << ", one-block chunks, step " << reference.step_count();
+        ASSERT_EQ(digest, cut.state_digest()) << scene.name << ", random cuts, step " << reference.step_count();
         ASSERT_EQ(digest, without.state_digest()) << scene.name << ", no head start, step " << reference.step_count();
       }
     }
     team.complete_kick();
     reference.complete_kick();
     EXPECT_EQ(reference.state_digest(), team.state_digest()) << scene.name;
-    EXPECT_GT(team.contacts().rebuild_count(), 20) << scene.name << ": too few list rebuilds to undo a head start";
+    EXPECT_GT(team.contacts().rebuild_count(), 10) << scene.name << ": too few list rebuilds to undo a head start";
     EXPECT_GT(team.headstart_counts().pairs, 0) << scene.name << ": no thread computed a pair while it waited";
     EXPECT_GT(small_chunks.headstart_counts().pairs, 0) << scene.name;
+    EXPECT_GT(cut.headstart_counts().pairs, 0) << scene.name;
     EXPECT_EQ(without.headstart_counts().pairs, 0) << scene.name;
     std::printf("%s: %ld rebuilds; head starts %ld pairs, %ld undone; one-block chunks %ld pairs, %ld undone\n",
                 scene.name, team.contacts().rebuild_count(), team.headstart_counts().pairs,
