@@ -739,8 +739,9 @@ void Simulation::reserve_headstarts() {
     const long chunk_end = std::min(std::min(share.end, share.begin + pass_chunk_), last);
     const long from = first_pair_of(first), n = chunk_end <= first ? 0 : first_pair_of(chunk_end, from) - from;
     Headstart& h = headstarts_[static_cast<std::size_t>(t)];
-    if (static_cast<long>(h.spring.size()) >= n) continue;
-    const auto room = static_cast<std::size_t>(n + n / 4 + kHeadstartPairs);  // rebuilds may add pairs
+    if (static_cast<long>(h.spring.size()) >= std::min(n, kHeadstartMostPairs)) continue;
+    // Rebuilds may add pairs; at most kHeadstartMostPairs (a longer wait is rare).
+    const auto room = static_cast<std::size_t>(std::min(n + n / 4 + kHeadstartPairs, kHeadstartMostPairs));
     for (auto* v : {&h.spring, &h.fx, &h.fy, &h.ft}) v->resize(room);
     h.touching.resize(room);
   }
@@ -1270,7 +1271,14 @@ std::size_t Simulation::memory_bytes() const {
                         c.reference_y(), c.reference_image_x(), c.reference_image_y()) +
          capacity_bytes(pair_fx_, pair_fy_, pair_ft_, wall_spring_bottom_, wall_spring_top_, block_wall_fx_, block_plate_fx_,
                         block_px_, block_py_,
-                        wall_touching_, kick_class_, kick_factors_, block_first_pair_);
+                        wall_touching_, kick_class_, kick_factors_, block_first_pair_) +
+         headstart_bytes();
+}
+
+std::size_t Simulation::headstart_bytes() const {
+  std::size_t bytes = 0;
+  for (const Headstart& h : headstarts_) bytes += capacity_bytes(h.spring, h.fx, h.fy, h.ft, h.touching);
+  return bytes;
 }
 
 }  // namespace dragsim

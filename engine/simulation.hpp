@@ -270,8 +270,10 @@ class Simulation {
   // The head start's pairs as they were before it (a rebuild follows, which must carry
   // their springs over as the pass left them, and a failed one leaves the pass's forces).
   void undo_headstart();
-  // Before a team's steps: room in each thread's Headstart for its first chunk's pairs.
+  // Before a team's steps: room in each thread's Headstart for its first chunk's pairs, up
+  // to kHeadstartMostPairs (counted in memory_bytes()).
   void reserve_headstarts();
+  std::size_t headstart_bytes() const;
   void forget_drift_bounds();  // the shares changed: each thread looks at its bodies again
 
   Model model_;
@@ -301,9 +303,9 @@ class Simulation {
   // Its next pass then starts after them. The threads' busy times vary from step to step
   // by several microseconds (the lines that cross at the cuts), and a barrier makes every
   // step as long as its slowest thread's; the head start fills that wait with work. If the
-  // vote asks for a rebuild, the pairs' springs and flags are put back first (undo_headstart),
-  // since the rebuild carries the springs into the new list. The bits are the same: the
-  // same pairs are computed from the same state, only earlier.
+  // vote asks for a rebuild, the pairs' springs, flags and forces are put back first
+  // (undo_headstart), since the rebuild carries the springs into the new list. The bits are
+  // the same: the same pairs are computed from the same state, only earlier.
   struct alignas(64) Headstart {
     std::uint64_t pass = 0;  // the pass they are for (0: none)
     long from = 0, until = 0, end = 0;  // pairs [from, until) done, less the early runs; up to end
@@ -316,6 +318,9 @@ class Simulation {
     long pairs = 0, undone = 0;  // counts for headstart_counts()
   };
   static constexpr long kHeadstartPairs = 64;  // per call of headstart_some: about 0.2 us
+  // Room for at most this many (about 6 us of pairs, 67 KB a thread): a thread that waits
+  // at the vote computed 400-700 a step on average at 15k on two threads.
+  static constexpr long kHeadstartMostPairs = 2048;
   std::vector<Headstart> headstarts_;
   bool use_headstart_ = true;
   long list_serial_ = 0;  // counts list rebuilds, for early_pairs()
