@@ -7,6 +7,7 @@
 #include <string>
 #include <vector>
 
+#include "tests/ci_scene.hpp"
 #include "tests/test_util.hpp"
 
 using dragsim_test::kBinary;
@@ -23,7 +24,7 @@ class Analyze : public ::testing::Test {
   static void SetUpTestSuite() {
     root_ = dragsim_test::fresh_dir("analyze");
     ASSERT_EQ(sh(kBinary + " run " + kDemo + " --out " + (root_ / "run").string() +
-                 " --quiet --steps 900 --set box.lx=40 --set box.ly=30 --set tracer.diameter=6 --set tracer.force=1"
+                 " --quiet --steps 900" + dragsim_test::ci_scene_sets() + " --set tracer.force=1"
                  " --set output.checkpoint_every=250"),
               0);
   }

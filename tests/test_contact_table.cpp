@@ -17,6 +17,7 @@
 #include "checkpoint/scenario.hpp"
 #include "engine/contact_list.hpp"
 #include "replay/event_stream.hpp"
+#include "tests/ci_scene.hpp"
 #include "tests/test_util.hpp"
 
 using dragsim_test::kBinary;
@@ -162,7 +163,7 @@ class ContactTable : public ::testing::Test {
     root_ = dragsim_test::fresh_dir("contact_table");
     run_ = root_ / "run";
     ASSERT_EQ(sh(kBinary + " run " + kDemo + " --out " + run_.string() +
-                 " --quiet --steps 12000 --set box.lx=40 --set box.ly=30 --set tracer.diameter=6 --set tracer.force=1"
+                 " --quiet --steps 12000" + dragsim_test::ci_scene_sets() + " --set tracer.force=1"
                  " --set output.checkpoint_every=3000"),
               0);
     ASSERT_EQ(sh(kBinary + " events " + run_.string() + " --out " + (root_ / "all/table.csv").string()), 0);

@@ -20,6 +20,7 @@
 #include "checkpoint/scenario.hpp"
 #include "engine/simulation.hpp"
 
+#include "tests/ci_scene.hpp"
 #include "tests/test_util.hpp"
 
 using dragsim_test::kBinary;
@@ -77,7 +78,7 @@ class DigestPython : public ::testing::Test {
   static void SetUpTestSuite() {
     root_ = dragsim_test::fresh_dir("digest_python");
     ran_ = sh(kBinary + " run " + kDemo + " --out " + quote((root_ / "run").string()) +
-              " --quiet --steps 300 --set box.lx=40 --set box.ly=30 --set tracer.diameter=6"
+              " --quiet --steps 300" + dragsim_test::ci_scene_sets() +
               " --set grains.mu_s=0.2 --set walls.mu_s=0.2 --set output.checkpoint_every=150") == 0;
   }
   static void TearDownTestSuite() { fs::remove_all(root_); }

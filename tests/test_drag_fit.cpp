@@ -13,6 +13,7 @@
 #include "engine/rng.hpp"
 #include "replay/statistics.hpp"
 #include "tools/src/drag_fit.hpp"
+#include "tests/ci_scene.hpp"
 
 namespace fs = std::filesystem;
 using namespace dragsim;
@@ -171,7 +172,7 @@ TEST(DragFit, StuckRunsAreClassifiedAndKeptOutOfTheFits) {
   const fs::path root = fs::temp_directory_path() / ("dragsim_stuck_" + std::to_string(getpid()));
   fs::remove_all(root);
   const std::string bin = DRAGSIM_BINARY, demo = std::string(DRAGSIM_SOURCE_DIR) + "/scenarios/demo.toml";
-  const std::string small = " --quiet --steps 3000 --set box.lx=40 --set box.ly=30 --set tracer.diameter=6"
+  const std::string small = " --quiet --steps 3000" + dragsim_test::ci_scene_sets() +
                             " --set plate.mu=1e-3 --set grains.mu_s=0";
   ASSERT_EQ(std::system((bin + " run " + demo + " --out " + (root / "stuck").string() + small +
                          " --set tracer.force=0.00005 >/dev/null 2>&1").c_str()), 0);

@@ -16,6 +16,7 @@
 #include "replay/fields.hpp"
 #include "replay/replay.hpp"
 
+#include "tests/ci_scene.hpp"
 #include "tests/test_util.hpp"
 
 using dragsim_test::kBinary;
@@ -59,7 +60,7 @@ TEST(Fields, OneSampleMatchesAHandCalculationFromTheExportedState) {
   const fs::path root = fs::temp_directory_path() / ("dragsim_fields_" + std::to_string(getpid()));
   fs::remove_all(root);
   const fs::path run = root / "run";
-  const std::string small = " --set box.lx=40 --set box.ly=30 --set tracer.diameter=6 --set tracer.force=1";
+  const std::string small = dragsim_test::ci_scene_sets() + " --set tracer.force=1";
   ASSERT_EQ(sh(kBinary + " run " + kDemo + " --out " + run.string() + " --quiet --steps 800" + small +
                " --set output.checkpoint_every=400"),
             0);

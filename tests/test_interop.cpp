@@ -16,6 +16,7 @@
 #include "tools/src/initial_state.hpp"
 #include "checkpoint/scenario.hpp"
 
+#include "tests/ci_scene.hpp"
 #include "tests/test_util.hpp"
 
 using dragsim_test::kBinary;
@@ -33,7 +34,7 @@ class Interop : public ::testing::Test {
   static void SetUpTestSuite() {
     root_ = dragsim_test::fresh_dir("interop");
     ASSERT_EQ(sh(kBinary + " run " + kDemo + " --out " + (root_ / "run").string() +
-                 " --quiet --steps 900 --set box.lx=40 --set box.ly=30 --set tracer.diameter=6 --set tracer.force=1"
+                 " --quiet --steps 900" + dragsim_test::ci_scene_sets() + " --set tracer.force=1"
                  " --set output.checkpoint_every=250 --set output.force_chain_every=100"),
               0);
   }
@@ -111,7 +112,7 @@ TEST_F(Interop, ExportedStatesRoundTripAndOpenElsewhere) {
     EXPECT_EQ(bits(g.diameter[i]), bits(2.0 * sim.bodies().radius[i + 1])) << i;
   }
   EXPECT_EQ(sh(kBinary + " run " + kDemo + " --out " + (root_ / "from_export").string() + " --initial " + data.string() +
-               " --quiet --steps 50 --set box.lx=40 --set box.ly=30 --set tracer.diameter=6"),
+               " --quiet --steps 50" + dragsim_test::ci_scene_sets()),
             0);
   std::ifstream in(csv);
   std::string line;

@@ -17,6 +17,7 @@
 #include "engine/restitution.hpp"
 #include "replay/separation.hpp"
 #include "replay/surface_profile.hpp"
+#include "tests/ci_scene.hpp"
 
 using dragsim::fit_separation_angle;
 using dragsim::fit_separation_angle_bootstrap;
@@ -351,7 +352,7 @@ TEST(Separation, SurfaceCommandWritesProfilesAndAFit) {
   const std::string bin = DRAGSIM_BINARY, demo = std::string(DRAGSIM_SOURCE_DIR) + "/scenarios/demo.toml";
   for (int seed : {1, 2}) {
     const std::string cmd = bin + " run " + demo + " --out " + (root / ("s" + std::to_string(seed))).string() +
-                            " --quiet --steps 4000 --set box.lx=40 --set box.ly=30 --set tracer.diameter=6"
+                            " --quiet --steps 4000" + dragsim_test::ci_scene_sets() +
                             " --set tracer.force=1 --set output.checkpoint_every=1000 --set run.seed=" +
                             std::to_string(seed) + " >/dev/null 2>&1";
     ASSERT_EQ(std::system(cmd.c_str()), 0);

@@ -15,6 +15,7 @@
 #include "checkpoint/restore.hpp"
 #include "checkpoint/run_directory.hpp"
 #include "engine/simulation.hpp"
+#include "tests/ci_scene.hpp"
 
 namespace fs = std::filesystem;
 using namespace dragsim;
@@ -23,7 +24,7 @@ namespace {
 
 const std::string kBinary = DRAGSIM_BINARY;
 const std::string kDemo = std::string(DRAGSIM_SOURCE_DIR) + "/scenarios/demo.toml";
-const std::string kSmall = " --quiet --set box.lx=40 --set box.ly=30 --set tracer.diameter=6";
+const std::string kSmall = " --quiet" + dragsim_test::ci_scene_sets();
 
 struct Outcome {
   int code;

@@ -9,6 +9,7 @@
 #include <nlohmann/json.hpp>
 #include <sstream>
 
+#include "tests/ci_scene.hpp"
 #include "tests/test_util.hpp"
 
 using dragsim_test::kBinary;
@@ -184,7 +185,7 @@ TEST(Sweep, VelocitySweepRunsCollectsAndFits) {
   EXPECT_EQ(code, 2) << out;
   EXPECT_NE(out.find("varies force or velocity, not both"), std::string::npos) << out;
   ASSERT_EQ(sh(kBinary + " run " + kDemo + " --out " + (root / "forced").string() +
-               " --quiet --steps 300 --set box.lx=40 --set box.ly=30 --set tracer.diameter=6"),
+               " --quiet --steps 300" + dragsim_test::ci_scene_sets()),
             0);
   out = output_of(kBinary + " fit " + dirs[0] + " " + (root / "forced").string() + " --out " + (root / "mixed").string(),
                   &code);

@@ -17,6 +17,7 @@
 #include <thread>
 #include <vector>
 
+#include "tests/ci_scene.hpp"
 #include "tests/test_util.hpp"
 
 using dragsim_test::kBinary;
@@ -72,7 +73,7 @@ class Trajectory : public ::testing::Test {
     root_ = dragsim_test::fresh_dir("trajectory");
     const std::string run = (root_ / "run").string();
     ran_ = sh(kBinary + " run " + kDemo + " --out " + quote(run) +
-              " --quiet --steps 900 --set box.lx=40 --set box.ly=30 --set tracer.diameter=6 --set tracer.force=1"
+              " --quiet --steps 900" + dragsim_test::ci_scene_sets() + " --set tracer.force=1"
               " --set output.checkpoint_every=250") == 0;
     for (const char* ext : {"gsd", "h5md", "pvd"})
       exported_ = exported_ && ran_ &&
