@@ -6,6 +6,7 @@
 #include "engine/simulation.hpp"
 
 #include "engine/adaptive_skin.hpp"
+#include "engine/early_runs.hpp"
 
 #include "engine/pair_forces.hpp"
 
@@ -18,6 +19,7 @@
 #include <cstring>
 #include <exception>
 #include <stdexcept>
+#include <tuple>
 #include <string>
 
 #include <omp.h>
@@ -391,13 +393,7 @@ bool Simulation::force_pass(AfterForces next, std::uint64_t pass) {
   auto pairs_below = [&](long end) {
     // A chunk below the pair share (first_pair_of needs an answer not below p) has none.
     const long q = std::min(end, last) <= first ? p : first_pair_of(std::min(end, last), p);
-    for (long from = std::max(p, skip_until); from < q;) {
-      while (run < early->size() && (*early)[run].second <= from) ++run;
-      if (run < early->size() && (*early)[run].first <= from) { from = (*early)[run].second; continue; }
-      const long to = run < early->size() ? std::min(q, (*early)[run].first) : q;
-      compute(from, to);
-      from = to;
-    }
+    for_each_gap(*early, run, std::max(p, skip_until), q, compute);
     if (changed) list_pair_changes(p, q, *changed);  // early ones included: in pair order
     p = q;
   };
@@ -723,21 +719,24 @@ void Simulation::prepare_headstart(std::uint64_t pass) {
   const Share share = own_share(), pairs = pair_share();
   Headstart& h = headstarts_[thread_index()];
   h.early = &early_pairs(share, pairs);
-  const long first = std::clamp(share.begin, pairs.begin, pairs.end), last = std::clamp(share.end, pairs.begin, pairs.end);
-  const long chunk_end = std::min(std::min(share.end, share.begin + pass_chunk_), last);
-  h.from = h.until = first_pair_of(first);
-  h.end = chunk_end <= first ? h.from : first_pair_of(chunk_end, h.from);
+  std::tie(h.from, h.end) = first_chunk_pairs(share, pairs);
+  h.until = h.from;
   h.run = 0;
   h.pass = pass;
+}
+
+std::pair<long, long> Simulation::first_chunk_pairs(Share share, Share pairs) const {
+  const long first = std::clamp(share.begin, pairs.begin, pairs.end), last = std::clamp(share.end, pairs.begin, pairs.end);
+  const long chunk_end = std::min(std::min(share.end, share.begin + pass_chunk_), last);
+  const long from = first_pair_of(first);
+  return {from, chunk_end <= first ? from : first_pair_of(chunk_end, from)};
 }
 
 void Simulation::reserve_headstarts() {
   if (!use_headstart_ || threads_ == 1 || threads_ > cpus_) return;
   for (int t = 0; t < threads_; ++t) {
-    const Share share = body_shares_.share(t, threads_), pairs = pair_shares_.share(t, threads_);
-    const long first = std::clamp(share.begin, pairs.begin, pairs.end), last = std::clamp(share.end, pairs.begin, pairs.end);
-    const long chunk_end = std::min(std::min(share.end, share.begin + pass_chunk_), last);
-    const long from = first_pair_of(first), n = chunk_end <= first ? 0 : first_pair_of(chunk_end, from) - from;
+    const auto [from, end] = first_chunk_pairs(body_shares_.share(t, threads_), pair_shares_.share(t, threads_));
+    const long n = end - from;
     Headstart& h = headstarts_[static_cast<std::size_t>(t)];
     if (static_cast<long>(h.spring.size()) >= std::min(n, kHeadstartMostPairs)) continue;
     // Rebuilds may add pairs; at most kHeadstartMostPairs (a longer wait is rare).
@@ -760,19 +759,11 @@ bool Simulation::headstart_some() {
   std::copy(pair_fy_.data() + from, pair_fy_.data() + to, h.fy.begin() + at);
   if (friction) std::copy(pair_ft_.data() + from, pair_ft_.data() + to, h.ft.begin() + at);
   std::copy(contacts_.touching.data() + from, contacts_.touching.data() + to, h.touching.begin() + at);
-  const std::vector<std::pair<long, long>>& early = *h.early;
-  for (long a = from; a < to;) {
-    while (h.run < early.size() && early[h.run].second <= a) ++h.run;
-    if (h.run < early.size() && early[h.run].first <= a) {
-      a = early[h.run].second;
-      continue;
-    }
-    const long b = h.run < early.size() ? std::min(to, early[h.run].first) : to;
+  for_each_gap(*h.early, h.run, from, to, [&](long a, long b) {
     if (friction) pair_forces<true>(a, b);
     else pair_forces<false>(a, b);
     h.pairs += b - a;
-    a = b;
-  }
+  });
   h.until = to;
   return true;
 }

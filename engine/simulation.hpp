@@ -270,6 +270,9 @@ class Simulation {
   // The head start's pairs as they were before it (a rebuild follows, which must carry
   // their springs over as the pass left them, and a failed one leaves the pass's forces).
   void undo_headstart();
+  // The pairs [from, end) that force_pass computes in the first chunk of these shares
+  // (early runs included).
+  std::pair<long, long> first_chunk_pairs(Share share, Share pairs) const;
   // Before a team's steps: room in each thread's Headstart for its first chunk's pairs, up
   // to kHeadstartMostPairs (counted in memory_bytes()).
   void reserve_headstarts();
