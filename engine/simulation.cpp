@@ -19,7 +19,6 @@
 #include <cstring>
 #include <exception>
 #include <stdexcept>
-#include <tuple>
 #include <string>
 
 #include <omp.h>
@@ -289,6 +288,9 @@ void Simulation::pair_forces(long begin, long end) {
     default: pair_forces_scalar<Friction>(a, begin, end);
   }
 }
+
+template void Simulation::pair_forces<true>(long, long);  // also called from headstart.cpp
+template void Simulation::pair_forces<false>(long, long);
 
 // Pairs [begin, end) that formed or broke in their last evaluation, in pair order, listed
 // while their flags are in this thread's cache.
@@ -707,88 +709,8 @@ bool Simulation::drift_vote(Share share, double fastest, std::uint64_t next_pass
     const double tracer_reach = contacts_.tracer_skin() - half_skin;
     moved = moved || largest_squared_drift(0, 1) > tracer_reach * tracer_reach;
   }
-  prepare_headstart(next_pass);
+  prepare_headstart(headstarts_[thread_index()], next_pass);
   return team_vote(moved);
-}
-
-void Simulation::prepare_headstart(std::uint64_t pass) {
-  const int team = omp_get_num_threads();
-  if (!use_headstart_ || team == 1 || team > cpus_ || team != threads_) return;
-  // The first chunk's pairs as force_pass finds them (the shares and the list are those of
-  // the next pass unless the vote asks for a rebuild, and then the head start is undone).
-  const Share share = own_share(), pairs = pair_share();
-  Headstart& h = headstarts_[thread_index()];
-  h.early = &early_pairs(share, pairs);
-  std::tie(h.from, h.end) = first_chunk_pairs(share, pairs);
-  h.until = h.from;
-  h.run = 0;
-  h.pass = pass;
-}
-
-std::pair<long, long> Simulation::first_chunk_pairs(Share share, Share pairs) const {
-  const long first = std::clamp(share.begin, pairs.begin, pairs.end), last = std::clamp(share.end, pairs.begin, pairs.end);
-  const long chunk_end = std::min(std::min(share.end, share.begin + pass_chunk_), last);
-  const long from = first_pair_of(first);
-  return {from, chunk_end <= first ? from : first_pair_of(chunk_end, from)};
-}
-
-void Simulation::reserve_headstarts() {
-  if (!use_headstart_ || threads_ == 1 || threads_ > cpus_) return;
-  for (int t = 0; t < threads_; ++t) {
-    const auto [from, end] = first_chunk_pairs(body_shares_.share(t, threads_), pair_shares_.share(t, threads_));
-    const long n = end - from;
-    Headstart& h = headstarts_[static_cast<std::size_t>(t)];
-    if (static_cast<long>(h.spring.size()) >= std::min(n, kHeadstartMostPairs)) continue;
-    // Rebuilds may add pairs; at most kHeadstartMostPairs (a longer wait is rare).
-    const auto room = static_cast<std::size_t>(std::min(n + n / 4 + kHeadstartPairs, kHeadstartMostPairs));
-    for (auto* v : {&h.spring, &h.fx, &h.fy, &h.ft}) v->resize(room);
-    h.touching.resize(room);
-  }
-}
-
-bool Simulation::headstart_some() {
-  Headstart& h = headstarts_[thread_index()];
-  if (h.pass == 0 || h.until >= h.end) return false;
-  const long from = h.until, room = static_cast<long>(h.spring.size()) - (from - h.from);
-  const long to = std::min({h.end, from + kHeadstartPairs, from + room});
-  if (to <= from) return false;
-  const auto at = static_cast<std::ptrdiff_t>(from - h.from);
-  const bool friction = model_.frictional_grains();  // without it there is no pair_ft_
-  std::copy(contacts_.tangential_spring.data() + from, contacts_.tangential_spring.data() + to, h.spring.begin() + at);
-  std::copy(pair_fx_.data() + from, pair_fx_.data() + to, h.fx.begin() + at);
-  std::copy(pair_fy_.data() + from, pair_fy_.data() + to, h.fy.begin() + at);
-  if (friction) std::copy(pair_ft_.data() + from, pair_ft_.data() + to, h.ft.begin() + at);
-  std::copy(contacts_.touching.data() + from, contacts_.touching.data() + to, h.touching.begin() + at);
-  for_each_gap(*h.early, h.run, from, to, [&](long a, long b) {
-    if (friction) pair_forces<true>(a, b);
-    else pair_forces<false>(a, b);
-    h.pairs += b - a;
-  });
-  h.until = to;
-  return true;
-}
-
-void Simulation::undo_headstart() {
-  Headstart& h = headstarts_[thread_index()];
-  if (h.pass != 0 && h.until > h.from) {
-    const auto n = static_cast<std::ptrdiff_t>(h.until - h.from);
-    std::copy(h.spring.begin(), h.spring.begin() + n, contacts_.tangential_spring.data() + h.from);
-    std::copy(h.fx.begin(), h.fx.begin() + n, pair_fx_.data() + h.from);
-    std::copy(h.fy.begin(), h.fy.begin() + n, pair_fy_.data() + h.from);
-    if (model_.frictional_grains()) std::copy(h.ft.begin(), h.ft.begin() + n, pair_ft_.data() + h.from);
-    std::copy(h.touching.begin(), h.touching.begin() + n, contacts_.touching.data() + h.from);
-    ++h.undone;
-  }
-  h.pass = 0;
-}
-
-Simulation::HeadstartCounts Simulation::headstart_counts() const {
-  HeadstartCounts c;
-  for (const Headstart& h : headstarts_) {
-    c.pairs += h.pairs;
-    c.undone += h.undone;
-  }
-  return c;
 }
 
 void Simulation::forget_drift_bounds() {
@@ -923,16 +845,17 @@ bool Simulation::team_vote(bool mine) {
     auto stop_clock = [&] {
       if (timed) worked += std::chrono::duration<double>(Clock::now() - began).count();
     };
+    Headstart& h = headstarts_[static_cast<std::size_t>(thread)];
     any = barrier_.wait_any(team, mine, [&] {
       if (!working && timed) began = Clock::now();
-      working = headstart_some();
+      working = headstart_some(h);
       if (!working) stop_clock();
       return working;
     });
     if (working) stop_clock();
     if (!any && worked > 0.0) body_shares_.add_busy(thread, worked);
     if (any) {
-      undo_headstart();
+      undo_headstart(h);
       // The rebuild reads every pair's spring: no thread may still be in its head start
       // (the barrier can open during one) or be putting one back.
       barrier_.wait(team);

@@ -262,14 +262,15 @@ class Simulation {
   // A barrier of the team, left out of the thread's busy time, that returns whether any
   // thread's `mine` was true (the same answer on every thread).
   bool team_vote(bool mine);
+  struct Headstart;
   // The calling thread's next pass (`pass`) begins with its first chunk's pairs: makes ready
   // its head start on them (Headstart) for the wait at the vote.
-  void prepare_headstart(std::uint64_t pass);
+  void prepare_headstart(Headstart& h, std::uint64_t pass);
   // Computes up to kHeadstartPairs more of those pairs; false when none is left.
-  bool headstart_some();
+  bool headstart_some(Headstart& h);
   // The head start's pairs as they were before it (a rebuild follows, which must carry
   // their springs over as the pass left them, and a failed one leaves the pass's forces).
-  void undo_headstart();
+  void undo_headstart(Headstart& h);
   // The pairs [from, end) that force_pass computes in the first chunk of these shares
   // (early runs included).
   std::pair<long, long> first_chunk_pairs(Share share, Share pairs) const;
