@@ -88,9 +88,10 @@ void ContactList::rebuild(const Bodies& bodies, const Model& model, bool has_tra
   };
 
   for (std::uint32_t a = 0; a < n; ++a) {
-    row_.clear();
+    std::uint32_t count = 0;  // a's partners above it: row_[0, count)
     const bool is_tracer = has_tracer && a == 0;
     if (is_tracer) {
+      row_.clear();
       const double reach_max = bodies.radius[0] + max_grain_radius + tracer_skin(skin);
       const int cx0 = floor_cell((bodies.x[0] - reach_max) * grid.inv_size_x);
       const int cx1 = floor_cell((bodies.x[0] + reach_max) * grid.inv_size_x);
@@ -99,18 +100,63 @@ void ContactList::rebuild(const Bodies& bodies, const Model& model, bool has_tra
       visit_cells(cx0, cx1, cy0, cy1, [&](std::uint32_t b) {
         if (within(0, b, bodies.radius[0] + bodies.radius[b] + tracer_skin(skin))) row_.push_back(b);
       });
+      count = static_cast<std::uint32_t>(row_.size());
     } else {
+      // The 3 x 3 cells around a's (fewer rows at a wall), each once: the same set as
+      // visit_cells(cx - 1, cx + 1, cy - 1, cy + 1), without the integer divisions of its
+      // wrapping, which took a third of a rebuild (3.1 ms at 15k grains). The grid has at
+      // least 3 cells per periodic axis, so the wrapped neighbours are distinct.
       const int cx = grid.cell_x(bodies.x[a]);
       const int cy = grid.cell_y(bodies.y[a]);
-      visit_cells(cx - 1, cx + 1, cy - 1, cy + 1, [&](std::uint32_t b) {
-        if (b > a && within(a, b, bodies.radius[a] + bodies.radius[b] + skin))
-          row_.push_back(b);
-      });
+      int rows[3], row_count = 0;
+      for (int dy = -1; dy <= 1; ++dy) {
+        int wy = cy + dy;
+        if (periodic_y) wy = wy < 0 ? wy + grid.ny : (wy >= grid.ny ? wy - grid.ny : wy);
+        else if (wy < 0 || wy >= grid.ny) continue;
+        rows[row_count++] = wy;
+      }
+      // The cells' runs of cell_bodies_: a row's three cells are one run unless they wrap.
+      std::uint32_t runs[9][2];
+      int run_count = 0;
+      std::uint32_t candidates = 0;
+      for (int r = 0; r < row_count; ++r) {
+        const int base = rows[r] * grid.nx;
+        auto add_run = [&](int c0, int c1) {  // the cells [c0, c1) of this row
+          runs[run_count][0] = cell_start_[base + c0];
+          runs[run_count][1] = cell_start_[base + c1];
+          candidates += runs[run_count][1] - runs[run_count][0];
+          ++run_count;
+        };
+        if (cx >= 1 && cx + 1 < grid.nx) {
+          add_run(cx - 1, cx + 2);
+        } else {
+          const int left = cx == 0 ? grid.nx - 1 : cx - 1, right = cx + 1 == grid.nx ? 0 : cx + 1;
+          for (const int c : {left, cx, right}) add_run(c, c + 1);
+        }
+      }
+      // Every candidate is tested and written, and only the kept ones are counted: about
+      // half are below a and most are out of reach, and as branches these tests
+      // mispredicted often (another fifth of a rebuild). The same tests as within() for
+      // b > a, so the same pairs.
+      if (row_.size() < candidates) row_.resize(candidates);
+      std::uint32_t* kept = row_.data();
+      const double xa = bodies.x[a], ya = bodies.y[a], ra = bodies.radius[a];
+      for (int r = 0; r < run_count; ++r) {
+        for (std::uint32_t k = runs[r][0]; k < runs[r][1]; ++k) {
+          const std::uint32_t b = cell_bodies_[k];
+          const double dx = minimum_image(xa - bodies.x[b], model.box_x);
+          const double dy_raw = ya - bodies.y[b];
+          const double dy = periodic_y ? minimum_image(dy_raw, model.box_y) : dy_raw;
+          const double reach = ra + bodies.radius[b] + skin;
+          kept[count] = b;
+          count += static_cast<std::uint32_t>(b > a) & static_cast<std::uint32_t>(dx * dx + dy * dy < reach * reach);
+        }
+      }
     }
-    std::sort(row_.begin(), row_.end());
-    for (std::uint32_t b : row_) {
+    std::sort(row_.begin(), row_.begin() + count);
+    for (std::uint32_t k = 0; k < count; ++k) {
       new_first_.push_back(a);
-      new_second_.push_back(b);
+      new_second_.push_back(row_[k]);
     }
   }
 

@@ -132,4 +132,66 @@ TEST(ContactList, ATracerAtNaNOrFarOutsideTheBoxLeavesTheGrainsPairsAsTheyWere) 
   }
 }
 
+// Every pair that the rebuild's test keeps, found by testing all pairs: the tracer's reach
+// with its own skin, the grains' with the list's, the same arithmetic as the rebuild's.
+std::vector<std::pair<std::uint32_t, std::uint32_t>> pairs_by_all_pairs(const Scene& scene, double skin) {
+  const Bodies& b = scene.bodies;
+  const Model& m = scene.model;
+  const bool periodic_y = m.y_boundary == YBoundary::periodic;
+  std::vector<std::pair<std::uint32_t, std::uint32_t>> out;
+  const auto n = static_cast<std::uint32_t>(b.size());
+  for (std::uint32_t i = 0; i < n; ++i) {
+    for (std::uint32_t j = i + 1; j < n; ++j) {
+      const double dx = minimum_image(b.x[i] - b.x[j], m.box_x);
+      const double dy = periodic_y ? minimum_image(b.y[i] - b.y[j], m.box_y) : b.y[i] - b.y[j];
+      const double own_skin = scene.has_tracer && i == 0 ? ContactList::tracer_skin(skin) : skin;
+      const double reach = b.radius[i] + b.radius[j] + own_skin;
+      if (dx * dx + dy * dy < reach * reach) out.emplace_back(i, j);
+    }
+  }
+  return out;
+}
+
+// The cell search finds each pair in reach once, in canonical order, whatever the cells:
+// many (skin 0.2), three along a periodic axis (each neighbour row wraps), and one or two
+// rows between walls; with the bodies moved along x and y so that they sit on the seams.
+TEST(ContactList, ItsPairsAreThoseThatATestOfAllPairsKeeps) {
+  for (const std::string& y : {std::string("walls"), std::string("periodic")}) {
+    for (const double skin : {0.2, 0.9, 8.0, 11.0}) {
+      for (const double shift : {0.0, 0.37, 19.5}) {
+        SCOPED_TRACE(y + " skin " + std::to_string(skin) + " shift " + std::to_string(shift));
+        Scene scene = small_scene(y);
+        for (std::size_t i = 0; i < scene.bodies.size(); ++i) {
+          scene.bodies.x[i] = std::fmod(scene.bodies.x[i] + shift, scene.model.box_x);
+          if (y == "periodic") scene.bodies.y[i] = std::fmod(scene.bodies.y[i] + 0.5 * shift, scene.model.box_y);
+        }
+        ContactList list;
+        try {
+          list.rebuild(scene.bodies, scene.model, scene.has_tracer, skin);
+        } catch (const std::invalid_argument& e) {  // fewer than 3 cells along a periodic axis
+          EXPECT_GE(skin, 8.0) << e.what();
+          continue;
+        }
+        std::vector<std::pair<std::uint32_t, std::uint32_t>> listed;
+        for (std::size_t k = 0; k < list.size(); ++k) listed.emplace_back(list.first[k], list.second[k]);
+        const auto expected = pairs_by_all_pairs(scene, skin);
+        EXPECT_EQ(listed, expected);
+        EXPECT_GT(expected.size(), scene.bodies.size());
+        // Each body's incident pairs, by ascending partner id.
+        for (std::uint32_t body = 0; body + 1 < list.offsets.size(); ++body) {
+          long last_partner = -1;
+          for (std::uint32_t e = list.offsets[body]; e < list.offsets[body + 1]; ++e) {
+            const std::uint32_t k = list.incident[e] >> 1;
+            const bool is_second = list.incident[e] & 1u;
+            ASSERT_EQ(is_second ? list.second[k] : list.first[k], body);
+            const long partner = is_second ? list.first[k] : list.second[k];
+            ASSERT_GT(partner, last_partner) << "body " << body;
+            last_partner = partner;
+          }
+        }
+      }
+    }
+  }
+}
+
 }  // namespace
