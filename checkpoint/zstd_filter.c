@@ -7,6 +7,7 @@
  * the same code is the dynamically loaded plugin (HDF5_PLUGIN_PATH). */
 #include "checkpoint/zstd_filter.h"
 
+#include <pthread.h>
 #include <stdint.h>
 #include <zstd.h>
 
@@ -16,6 +17,28 @@
 
 /* HDF5 1.10 chunks are at most 4 GiB - 1; a frame that claims more is damaged. */
 #define DRAGSIM_ZSTD_MAX_CHUNK ((unsigned long long)UINT32_MAX)
+
+/* One compression context per thread, made for its first chunk and freed when the thread
+ * ends. ZSTD_compress makes and clears a context for every call: for a checkpoint of 15k
+ * grains (some 25 chunks) that took about half of its 19 ms, in page faults and memset.
+ * ZSTD_compressCCtx writes the same frame as ZSTD_compress (which calls it). */
+static pthread_key_t cctx_key;
+static pthread_once_t cctx_once = PTHREAD_ONCE_INIT;
+static int cctx_key_made = 0;
+static void free_cctx(void* cctx) { ZSTD_freeCCtx((ZSTD_CCtx*)cctx); }
+static void make_cctx_key(void) { cctx_key_made = pthread_key_create(&cctx_key, free_cctx) == 0; }
+static ZSTD_CCtx* thread_cctx(void) {
+  if (pthread_once(&cctx_once, make_cctx_key) != 0 || !cctx_key_made) return NULL;
+  ZSTD_CCtx* cctx = (ZSTD_CCtx*)pthread_getspecific(cctx_key);
+  if (cctx == NULL) {
+    cctx = ZSTD_createCCtx();
+    if (cctx != NULL && pthread_setspecific(cctx_key, cctx) != 0) {
+      ZSTD_freeCCtx(cctx);
+      return NULL;
+    }
+  }
+  return cctx;
+}
 
 static size_t zstd_compress_chunk(size_t cd_nelmts, const unsigned cd_values[], size_t nbytes,
                                   size_t* buf_size, void** buf) {
@@ -27,7 +50,9 @@ static size_t zstd_compress_chunk(size_t cd_nelmts, const unsigned cd_values[], 
   const size_t bound = ZSTD_compressBound(nbytes);
   void* out = H5allocate_memory(bound, 0);
   if (out == NULL) return 0;
-  const size_t written = ZSTD_compress(out, bound, *buf, nbytes, level);
+  ZSTD_CCtx* cctx = thread_cctx();
+  const size_t written = cctx != NULL ? ZSTD_compressCCtx(cctx, out, bound, *buf, nbytes, level)
+                                      : ZSTD_compress(out, bound, *buf, nbytes, level);
   if (ZSTD_isError(written)) {
     H5free_memory(out);
     return 0;
