@@ -21,8 +21,10 @@
 #include <vector>
 
 #include <hdf5.h>
+#include <zstd.h>
 
 #include "checkpoint/checkpoint.hpp"
+#include "checkpoint/zstd_filter.h"
 #include "engine/simulation.hpp"
 
 using namespace dragsim;
@@ -553,6 +555,48 @@ TEST_F(CheckpointTest, RandomCorruptionsAreRejected) {
     } catch (const CheckpointError&) {
     }
   }
+}
+
+// The filter keeps a compression context per thread (zstd_filter.c). Its frames must be
+// ZSTD_compress's byte for byte, chunk after chunk (the context reused at other sizes and
+// contents) and on another thread (a context of its own), and decode to the chunk.
+TEST(ZstdFilter, ItsFramesAreThoseOfZstdCompressWhateverCameBefore) {
+  const H5Z_func_t filter = dragsim_zstd_filter_class()->filter;
+  const unsigned level = DRAGSIM_ZSTD_DEFAULT_LEVEL;
+  std::mt19937_64 rng(5);
+  auto chunk = [&](std::size_t bytes) {  // half noise, half runs: both kinds of match
+    std::vector<unsigned char> c(bytes);
+    for (std::size_t i = 0; i < bytes; ++i) c[i] = i % 4096 < 2048 ? static_cast<unsigned char>(rng()) : static_cast<unsigned char>(i / 64);
+    return c;
+  };
+  auto through_filter = [&](const std::vector<unsigned char>& c) {
+    std::size_t size = c.size();
+    void* buf = H5allocate_memory(c.size(), 0);
+    std::memcpy(buf, c.data(), c.size());
+    const std::size_t n = filter(0, 1, &level, c.size(), &size, &buf);
+    std::vector<unsigned char> frame(static_cast<unsigned char*>(buf), static_cast<unsigned char*>(buf) + n);
+    H5free_memory(buf);
+    return frame;
+  };
+  auto by_zstd = [&](const std::vector<unsigned char>& c) {
+    std::vector<unsigned char> frame(ZSTD_compressBound(c.size()));
+    frame.resize(ZSTD_compress(frame.data(), frame.size(), c.data(), c.size(), static_cast<int>(level)));
+    return frame;
+  };
+  auto check = [&](const std::vector<unsigned char>& c) {
+    const std::vector<unsigned char> frame = through_filter(c);
+    EXPECT_EQ(frame, by_zstd(c)) << c.size() << " bytes";
+    std::vector<unsigned char> back(c.size());
+    EXPECT_EQ(ZSTD_decompress(back.data(), back.size(), frame.data(), frame.size()), c.size());
+    EXPECT_EQ(back, c);
+  };
+  std::vector<std::vector<unsigned char>> chunks;
+  for (const std::size_t bytes : {524288u, 1000u, 120856u, 7u, 524288u, 65536u}) chunks.push_back(chunk(bytes));
+  for (const auto& c : chunks) check(c);
+  std::thread other([&] {
+    for (auto it = chunks.rbegin(); it != chunks.rend(); ++it) check(*it);
+  });
+  other.join();
 }
 
 // Where the compressed chunks lie: [offset, offset + size) in the file, for every chunk of
