@@ -1,7 +1,9 @@
 // Verlet-list construction. Rebuild timing is invisible in the results: only touching
 // pairs produce force, springs travel with their (first, second) key, and each body's
-// incident pairs are ordered by partner id. Serial; its scratch is given back after each
-// rebuild (rebuilds are rare, so holding it would cost memory for nothing).
+// incident pairs are ordered by partner id. The search for pairs may be split among a
+// team's threads by ranges of first bodies (their parts, joined in order, are the serial
+// list); the rest is serial. Its scratch is given back after each rebuild (rebuilds are
+// rare, so holding it would cost memory for nothing).
 #include "engine/contact_list.hpp"
 
 #include <algorithm>
@@ -9,20 +11,22 @@
 #include <stdexcept>
 
 #include "engine/cell_index.hpp"
+#include "engine/packing.hpp"
 
 namespace dragsim {
-namespace {
 
-struct CellGrid {
-  int nx = 1, ny = 1;
-  double inv_size_x = 0.0, inv_size_y = 0.0;
-  int cell_x(double x) const { return clamped_cell(x * inv_size_x, nx); }
-  int cell_y(double y) const { return clamped_cell(y * inv_size_y, ny); }
-};
-
-}  // namespace
+int ContactList::CellGrid::cell_x(double x) const { return clamped_cell(x * inv_size_x, nx); }
+int ContactList::CellGrid::cell_y(double y) const { return clamped_cell(y * inv_size_y, ny); }
 
 void ContactList::rebuild(const Bodies& bodies, const Model& model, bool has_tracer, double skin) {
+  begin_rebuild(bodies, model, has_tracer, skin);
+  SearchPart part;
+  search(bodies, model, 0, static_cast<std::uint32_t>(bodies.size()), part);
+  SearchPart* parts[] = {&part};
+  end_rebuild(bodies, parts);
+}
+
+void ContactList::begin_rebuild(const Bodies& bodies, const Model& model, bool has_tracer, double skin) {
   if (!(skin > 0.0)) throw std::invalid_argument("the Verlet skin must be positive");
   const std::uint32_t n = static_cast<std::uint32_t>(bodies.size());
   const std::uint32_t first_grain = has_tracer ? 1 : 0;
@@ -32,7 +36,8 @@ void ContactList::rebuild(const Bodies& bodies, const Model& model, bool has_tra
   const double cell_size = 2.0 * max_grain_radius + skin;
   const bool periodic_y = model.y_boundary == YBoundary::periodic;
 
-  CellGrid grid;
+  CellGrid& grid = grid_;
+  grid = CellGrid{};
   const double cells_x = std::floor(model.box_x / cell_size), cells_y = std::floor(model.box_y / cell_size);
   if (!(cells_x <= kMaxCellsPerAxis && cells_y <= kMaxCellsPerAxis && cells_x * cells_y <= kMaxCells))
     throw std::invalid_argument("box too large for the neighbour cells: " + std::to_string(cells_x) + " x " +
@@ -45,23 +50,34 @@ void ContactList::rebuild(const Bodies& bodies, const Model& model, bool has_tra
                                 "3 cells of " + std::to_string(cell_size) + " d per periodic axis");
   grid.inv_size_x = grid.nx / model.box_x;
   grid.inv_size_y = grid.ny / model.box_y;
+  grid.y_fastest = ids_run_along_y(model.box_x, model.box_y, periodic_y);
   const int cell_count = grid.nx * grid.ny;
 
   // Counting sort of grains into cells, ascending id inside each cell.
   cell_start_.assign(cell_count + 1, 0);
   for (std::uint32_t b = first_grain; b < n; ++b)
-    ++cell_start_[grid.cell_y(bodies.y[b]) * grid.nx + grid.cell_x(bodies.x[b]) + 1];
+    ++cell_start_[grid.index(grid.cell_x(bodies.x[b]), grid.cell_y(bodies.y[b])) + 1];
   for (int c = 0; c < cell_count; ++c) cell_start_[c + 1] += cell_start_[c];
   cell_bodies_.resize(n - first_grain);
   {
     auto& fill = row_;
     fill.assign(cell_start_.begin(), cell_start_.end() - 1);
     for (std::uint32_t b = first_grain; b < n; ++b)
-      cell_bodies_[fill[grid.cell_y(bodies.y[b]) * grid.nx + grid.cell_x(bodies.x[b])]++] = b;
+      cell_bodies_[fill[grid.index(grid.cell_x(bodies.x[b]), grid.cell_y(bodies.y[b]))]++] = b;
   }
 
-  new_first_.clear();
-  new_second_.clear();
+  building_ = {has_tracer, skin, max_grain_radius};
+}
+
+void ContactList::search(const Bodies& bodies, const Model& model, std::uint32_t begin, std::uint32_t end,
+                         SearchPart& out) const {
+  const CellGrid& grid = grid_;
+  const bool has_tracer = building_.has_tracer, periodic_y = model.y_boundary == YBoundary::periodic;
+  const double skin = building_.skin, max_grain_radius = building_.max_grain_radius;
+  auto& row_ = out.row;
+  out.first.clear();
+  out.second.clear();
+  reserve_search(out, begin, end);
   auto within = [&](std::uint32_t a, std::uint32_t b, double reach) {
     const double dx = minimum_image(bodies.x[a] - bodies.x[b], model.box_x);
     const double dy_raw = bodies.y[a] - bodies.y[b];
@@ -80,14 +96,14 @@ void ContactList::rebuild(const Bodies& bodies, const Model& model, bool has_tra
     for (int cy = cy0; cy <= cy1; ++cy) {
       const int wy = (cy % grid.ny + grid.ny) % grid.ny;
       for (int cx = cx0; cx <= cx1; ++cx) {
-        const int cell = wy * grid.nx + (cx % grid.nx + grid.nx) % grid.nx;
+        const int cell = grid.index((cx % grid.nx + grid.nx) % grid.nx, wy);
         for (std::uint32_t k = cell_start_[cell]; k < cell_start_[cell + 1]; ++k)
           visit(cell_bodies_[k]);
       }
     }
   };
 
-  for (std::uint32_t a = 0; a < n; ++a) {
+  for (std::uint32_t a = begin; a < end; ++a) {
     std::uint32_t count = 0;  // a's partners above it: row_[0, count)
     const bool is_tracer = has_tracer && a == 0;
     if (is_tracer) {
@@ -102,36 +118,38 @@ void ContactList::rebuild(const Bodies& bodies, const Model& model, bool has_tra
       });
       count = static_cast<std::uint32_t>(row_.size());
     } else {
-      // The 3 x 3 cells around a's (fewer rows at a wall), each once: the same set as
+      // The 3 x 3 cells around a's (fewer at a wall), each once: the same set as
       // visit_cells(cx - 1, cx + 1, cy - 1, cy + 1), without the integer divisions of its
       // wrapping, which took a third of a rebuild (3.1 ms at 15k grains). The grid has at
-      // least 3 cells per periodic axis, so the wrapped neighbours are distinct.
+      // least 3 cells per periodic axis, so the wrapped neighbours are distinct. Three
+      // cells along the numbering's fast axis are one run of cell_bodies_ unless they wrap.
       const int cx = grid.cell_x(bodies.x[a]);
       const int cy = grid.cell_y(bodies.y[a]);
-      int rows[3], row_count = 0;
-      for (int dy = -1; dy <= 1; ++dy) {
-        int wy = cy + dy;
-        if (periodic_y) wy = wy < 0 ? wy + grid.ny : (wy >= grid.ny ? wy - grid.ny : wy);
-        else if (wy < 0 || wy >= grid.ny) continue;
-        rows[row_count++] = wy;
-      }
-      // The cells' runs of cell_bodies_: a row's three cells are one run unless they wrap.
+      const bool y_fast = grid.y_fastest;
+      const int slow = y_fast ? cx : cy, fast = y_fast ? cy : cx;
+      const int slow_n = y_fast ? grid.nx : grid.ny, fast_n = y_fast ? grid.ny : grid.nx;
+      const bool slow_periodic = y_fast || periodic_y, fast_periodic = !y_fast || periodic_y;
       std::uint32_t runs[9][2];
       int run_count = 0;
       std::uint32_t candidates = 0;
-      for (int r = 0; r < row_count; ++r) {
-        const int base = rows[r] * grid.nx;
-        auto add_run = [&](int c0, int c1) {  // the cells [c0, c1) of this row
+      for (int d = -1; d <= 1; ++d) {
+        int line = slow + d;
+        if (slow_periodic) line = line < 0 ? line + slow_n : (line >= slow_n ? line - slow_n : line);
+        else if (line < 0 || line >= slow_n) continue;
+        const int base = line * fast_n;
+        auto add_run = [&](int c0, int c1) {  // the cells [c0, c1) of this line
           runs[run_count][0] = cell_start_[base + c0];
           runs[run_count][1] = cell_start_[base + c1];
           candidates += runs[run_count][1] - runs[run_count][0];
           ++run_count;
         };
-        if (cx >= 1 && cx + 1 < grid.nx) {
-          add_run(cx - 1, cx + 2);
+        if (!fast_periodic) {
+          add_run(std::max(fast - 1, 0), std::min(fast + 1, fast_n - 1) + 1);
+        } else if (fast >= 1 && fast + 1 < fast_n) {
+          add_run(fast - 1, fast + 2);
         } else {
-          const int left = cx == 0 ? grid.nx - 1 : cx - 1, right = cx + 1 == grid.nx ? 0 : cx + 1;
-          for (const int c : {left, cx, right}) add_run(c, c + 1);
+          const int low = fast == 0 ? fast_n - 1 : fast - 1, high = fast + 1 == fast_n ? 0 : fast + 1;
+          for (const int c : {low, fast, high}) add_run(c, c + 1);
         }
       }
       // Every candidate is tested and written, and only the kept ones are counted: about
@@ -155,9 +173,33 @@ void ContactList::rebuild(const Bodies& bodies, const Model& model, bool has_tra
     }
     std::sort(row_.begin(), row_.begin() + count);
     for (std::uint32_t k = 0; k < count; ++k) {
-      new_first_.push_back(a);
-      new_second_.push_back(row_[k]);
+      out.first.push_back(a);
+      out.second.push_back(row_[k]);
     }
+  }
+}
+
+void ContactList::reserve_search(SearchPart& out, std::uint32_t begin, std::uint32_t end) const {
+  // As many pairs per body as the old list had, and a tenth more: push_back's doublings
+  // (each a new allocation, its pages faulted in) took a tenth of the search.
+  if (n_at_build_ == 0 || end <= begin) return;
+  const std::size_t room = first.size() * (end - begin) / n_at_build_ * 11 / 10 + 64;
+  out.first.reserve(room);
+  out.second.reserve(room);
+}
+
+void ContactList::end_rebuild(const Bodies& bodies, std::span<SearchPart* const> parts) {
+  const std::uint32_t n = static_cast<std::uint32_t>(bodies.size());
+  // The parts cover ascending ranges of first bodies: joined in order, they are sorted.
+  std::size_t pairs = 0;
+  for (const SearchPart* part : parts) pairs += part->first.size();
+  new_first_.clear();
+  new_second_.clear();
+  new_first_.reserve(pairs);
+  new_second_.reserve(pairs);
+  for (const SearchPart* part : parts) {
+    new_first_.insert(new_first_.end(), part->first.begin(), part->first.end());
+    new_second_.insert(new_second_.end(), part->second.begin(), part->second.end());
   }
 
   // Carry springs and touching flags over by merging the two sorted pair lists.
@@ -177,8 +219,6 @@ void ContactList::rebuild(const Bodies& bodies, const Model& model, bool has_tra
   }
   first.swap(new_first_);
   second.swap(new_second_);
-  first.shrink_to_fit();  // push_back growth may have left up to twice the room
-  second.shrink_to_fit();
   tangential_spring.swap(new_spring_);
   touching.swap(new_touching_);
   // The old list is not needed until the next rebuild: give its memory back rather than
@@ -207,14 +247,16 @@ void ContactList::rebuild(const Bodies& bodies, const Model& model, bool has_tra
   decltype(cell_start_)().swap(cell_start_);
   decltype(cell_bodies_)().swap(cell_bodies_);
   decltype(row_)().swap(row_);
+  for (SearchPart* part : parts) *part = SearchPart{};
 
+  n_at_build_ = n;
   x_at_build_ = bodies.x;
   y_at_build_ = bodies.y;
   image_x_at_build_ = bodies.image_x;
   image_y_at_build_ = bodies.image_y;
   ++rebuilds_;
-  skin_ = skin;
-  max_grain_radius_ = max_grain_radius;
+  skin_ = building_.skin;
+  max_grain_radius_ = building_.max_grain_radius;
 }
 
 double ContactList::widest_skin(const Model& model) const {

@@ -5,6 +5,7 @@
 // present) does not set the cell size: it queries the cells its disk covers.
 #pragma once
 #include <cstdint>
+#include <span>
 #include <vector>
 
 #include "engine/bodies.hpp"
@@ -27,6 +28,20 @@ class ContactList {
 
   // Rebuild from scratch with this skin, carrying each surviving pair's tangential spring over.
   void rebuild(const Bodies& bodies, const Model& model, bool has_tracer, double skin);
+  // The same rebuild in three parts, for a team: begin_rebuild (one thread: the cells),
+  // then search (any threads at once, each for its own range of first bodies, into its own
+  // part), then end_rebuild (one thread, after every search) with parts that cover
+  // [0, bodies) in ascending order. The list is the same as rebuild's, however it is split.
+  // Until end_rebuild returns, the list is the old one; a part that threw leaves it so.
+  struct SearchPart {
+    PageArray<std::uint32_t> first, second, row;
+  };
+  void begin_rebuild(const Bodies& bodies, const Model& model, bool has_tracer, double skin);
+  void search(const Bodies& bodies, const Model& model, std::uint32_t begin, std::uint32_t end, SearchPart& out) const;
+  // The room search() will want in `out` for first bodies [begin, end), from the old list
+  // (search makes it if it is not there): a thread may make its parts' room for the others.
+  void reserve_search(SearchPart& out, std::uint32_t begin, std::uint32_t end) const;
+  void end_rebuild(const Bodies& bodies, std::span<SearchPart* const> parts);
   // The skin of the last build; the tracer's is wider (tracer_skin()).
   double skin() const { return skin_; }
   // The tracer moves fastest; a wider skin of its own keeps it from forcing most rebuilds.
@@ -47,6 +62,23 @@ class ContactList {
  private:
   PageArray<double> x_at_build_, y_at_build_;
   PageArray<std::int32_t> image_x_at_build_, image_y_at_build_;
+  struct CellGrid {
+    int nx = 1, ny = 1;
+    double inv_size_x = 0.0, inv_size_y = 0.0;
+    // Cells are numbered along the axis the bodies' ids run along (packing.hpp's
+    // memory_order), so that bodies in id order find their cells close in memory.
+    bool y_fastest = false;
+    int cell_x(double x) const;
+    int cell_y(double y) const;
+    int index(int cx, int cy) const { return y_fastest ? cx * ny + cy : cy * nx + cx; }
+  };
+  struct Building {  // what begin_rebuild chose, for the search and end_rebuild
+    bool has_tracer = false;
+    double skin = 0.0, max_grain_radius = 0.0;
+  };
+  CellGrid grid_;
+  std::size_t n_at_build_ = 0;  // bodies at the last build
+  Building building_;
   // Scratch of a rebuild (released at its end).
   PageArray<std::uint32_t> cell_start_, cell_bodies_, row_;
   PageArray<std::uint32_t> new_first_, new_second_;

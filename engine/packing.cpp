@@ -473,8 +473,7 @@ std::vector<int> spatial_order(const std::vector<double>& x, const std::vector<d
 
 std::vector<int> memory_order(const std::vector<double>& x, const std::vector<double>& y,
                               double box_x, double box_y, bool periodic_y) {
-  const double row_cut = (periodic_y ? 2.0 : 1.0) * box_x, column_cut = 2.0 * box_y;
-  if (column_cut < row_cut) return spatial_order(y, x, box_y, box_x, 2.0);  // x runs slowest
+  if (ids_run_along_y(box_x, box_y, periodic_y)) return spatial_order(y, x, box_y, box_x, 2.0);  // x runs slowest
   return spatial_order(x, y, box_x, box_y, 2.0);
 }
 

@@ -48,6 +48,10 @@ std::vector<int> spatial_order(const std::vector<double>& x, const std::vector<d
 // at every step, so a shorter cut is a cheaper step on two threads.
 std::vector<int> memory_order(const std::vector<double>& x, const std::vector<double>& y,
                               double box_x, double box_y, bool periodic_y);
+// Whether memory_order's ids run along y within columns (else along x within rows).
+inline bool ids_run_along_y(double box_x, double box_y, bool periodic_y) {
+  return 2.0 * box_y < (periodic_y ? 2.0 : 1.0) * box_x;
+}
 
 // Largest overlap of a configuration (pairs, walls and the tracer at the box centre).
 double largest_overlap(const PackingRequest& geometry, const std::vector<double>& x,

@@ -75,6 +75,66 @@ double Simulation::largest_squared_drift(long begin, long end) const {
 // A rebuild renumbers the pairs, so the per-pair force buffers start again from +0: the
 // force loop writes a buffer only while its pair touches or as it parts.
 void Simulation::rebuild_contacts(bool after_drift) {
+  contacts_.rebuild(bodies_, model_, has_tracer_, list_skin(after_drift));
+  after_list_rebuild();
+}
+
+// A step's rebuild by the whole team (every thread calls it): the cells on one thread, the
+// search for pairs split among the threads by ranges of first bodies (about four fifths of
+// a rebuild's time), the rest on one thread. The same list as rebuild_contacts(true). A
+// throw on any thread ends in `failure` (the same on every thread when this returns).
+void Simulation::rebuild_contacts_in_team(long s, std::exception_ptr& failure, long& failed_at) {
+  const int thread = omp_get_thread_num(), team = omp_get_num_threads();
+  const auto n = bodies_.size();
+  auto bodies_of = [&](int t) {  // thread t's first bodies in the search
+    return std::pair{static_cast<std::uint32_t>(n * static_cast<std::size_t>(t) / static_cast<std::size_t>(team)),
+                     static_cast<std::uint32_t>(n * static_cast<std::size_t>(t + 1) / static_cast<std::size_t>(team))};
+  };
+  // The serial parts on the team's first thread, which is the program's: its allocations
+  // come from the main heap, which keeps freed pages. Another thread's heap hands them back,
+  // and faulting them in again made that thread's search a third slower.
+  if (thread == 0) {
+    try {
+      step_now_ = step_ + s + 1;  // this step's drift is done: the state after it
+      contacts_.begin_rebuild(bodies_, model_, has_tracer_, list_skin(true));
+      for (int t = 0; t < team; ++t) {
+        const auto [begin, end] = bodies_of(t);
+        contacts_.reserve_search(search_parts_[static_cast<std::size_t>(t)], begin, end);
+      }
+    } catch (...) {
+      failure = std::current_exception();
+      failed_at = s;
+    }
+  }
+#pragma omp barrier
+  if (!failure) {
+    const auto t = static_cast<std::size_t>(thread);
+    search_failures_[t] = nullptr;
+    try {
+      const auto [begin, end] = bodies_of(thread);
+      contacts_.search(bodies_, model_, begin, end, search_parts_[t]);
+    } catch (...) {
+      search_failures_[t] = std::current_exception();
+    }
+  }
+#pragma omp barrier
+  if (thread == 0 && !failure) {
+    try {
+      for (int t = 0; t < team && !failure; ++t) failure = search_failures_[static_cast<std::size_t>(t)];
+      if (failure) std::rethrow_exception(failure);
+      std::vector<ContactList::SearchPart*> parts;
+      for (int t = 0; t < team; ++t) parts.push_back(&search_parts_[static_cast<std::size_t>(t)]);
+      contacts_.end_rebuild(bodies_, parts);
+      after_list_rebuild();
+    } catch (...) {
+      failure = std::current_exception();
+      failed_at = s;
+    }
+  }
+#pragma omp barrier
+}
+
+double Simulation::list_skin(bool after_drift) const {
   double skin = model_.skin;
   if (model_.adaptive_skin && after_drift) {
     // The largest grain drift per step since the last build chooses the next skin.
@@ -86,7 +146,11 @@ void Simulation::rebuild_contacts(bool after_drift) {
     const double widest = contacts_.widest_skin(model_);
     if (skin > widest) skin = std::max(model_.skin, widest);
   }
-  contacts_.rebuild(bodies_, model_, has_tracer_, skin);
+  return skin;
+}
+
+// What a rebuild of the list leaves to the engine: the new pairs' tables and force buffers.
+void Simulation::after_list_rebuild() {
   ++list_serial_;  // every thread's early pairs are found again
   {
     const std::uint32_t* first = contacts_.first.data();
@@ -769,17 +833,8 @@ void Simulation::advance(long steps, StepEnd end, long sample_every) {
     for (long s = 0;; ++s) {
       // Step s has drifted.
       if (moved) {
-        body_shares_.stop(thread);  // the rebuild is one thread's: not a measure of its speed
-#pragma omp single
-        {
-          try {
-            step_now_ = step_ + s + 1;  // this step's drift is done: the state after it
-            rebuild_contacts(true);
-          } catch (...) {
-            failure = std::current_exception();
-            failed_at = s;
-          }
-        }
+        body_shares_.stop(thread);  // the rebuild is mostly one thread's: not a measure of speed
+        rebuild_contacts_in_team(s, failure, failed_at);
         body_shares_.start(thread);
       }
       if (failure) break;  // the same on every thread: read after the single's barrier
@@ -878,6 +933,8 @@ void Simulation::set_threads(int threads) {
   pass_flags_.resize(static_cast<std::size_t>(threads_));
   early_pairs_.resize(static_cast<std::size_t>(threads_));
   headstarts_.resize(static_cast<std::size_t>(threads_));
+  search_parts_.resize(static_cast<std::size_t>(threads_));
+  search_failures_.resize(static_cast<std::size_t>(threads_));
 }
 
 void Simulation::fix_thread_shares(const std::vector<long>& cuts, const std::vector<long>& pair_cuts) {

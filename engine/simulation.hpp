@@ -3,6 +3,7 @@
 #pragma once
 #include <algorithm>
 #include <cstdint>
+#include <exception>
 #include <limits>
 #include <utility>
 #include <vector>
@@ -220,6 +221,10 @@ class Simulation {
   // after_drift: the bodies drifted since the last build (a step's rebuild), so an adaptive
   // skin can be chosen from how far; otherwise (a new or restored engine) run.skin.
   void rebuild_contacts(bool after_drift);
+  // A step's rebuild, by every thread of the team (advance()); a throw ends in `failure`.
+  void rebuild_contacts_in_team(long s, std::exception_ptr& failure, long& failed_at);
+  double list_skin(bool after_drift) const;  // the skin of the next build
+  void after_list_rebuild();
   double largest_squared_drift(long begin, long end) const;
   // Body i's overlap with the nearer wall (negative when apart): largest_overlap() and
   // health() must compare the same value.
@@ -326,6 +331,8 @@ class Simulation {
   // at the vote computed 400-700 a step on average at 15k on two threads.
   static constexpr long kHeadstartMostPairs = 2048;
   std::vector<Headstart> headstarts_;
+  std::vector<ContactList::SearchPart> search_parts_;  // a team rebuild's, per thread
+  std::vector<std::exception_ptr> search_failures_;
   bool use_headstart_ = true;
   long list_serial_ = 0;  // counts list rebuilds, for early_pairs()
   // Per thread: the number of the last pass whose early pairs it has done; one line each.

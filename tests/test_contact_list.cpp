@@ -32,8 +32,10 @@ struct Scene {
 };
 
 // The small CI scene (about 800 grains, a D = 6 tracer), with walls or periodic in y.
-Scene small_scene(const std::string& y_boundary) {
-  const Scenario s = dragsim_test::ci_scenario({"box.y_boundary=" + y_boundary});
+Scene small_scene(const std::string& y_boundary, const std::vector<std::string>& more = {}) {
+  std::vector<std::string> sets = {"box.y_boundary=" + y_boundary};
+  sets.insert(sets.end(), more.begin(), more.end());
+  const Scenario s = dragsim_test::ci_scenario(sets);
   const SceneSetup setup = build_scene(s, "");
   return {s.model(), setup.bodies, setup.has_tracer};
 }
@@ -153,14 +155,16 @@ std::vector<std::pair<std::uint32_t, std::uint32_t>> pairs_by_all_pairs(const Sc
 }
 
 // The cell search finds each pair in reach once, in canonical order, whatever the cells:
-// many (skin 0.2), three along a periodic axis (each neighbour row wraps), and one or two
-// rows between walls; with the bodies moved along x and y so that they sit on the seams.
+// many (skin 0.2), three along a periodic axis (each neighbour line wraps), and one or two
+// rows between walls; numbered along x (40 x 30 between walls) or along y (periodic, and
+// 100 x 30 between walls: the ids' axis, packing.hpp); with the bodies moved along x and y
+// so that they sit on the seams.
 TEST(ContactList, ItsPairsAreThoseThatATestOfAllPairsKeeps) {
-  for (const std::string& y : {std::string("walls"), std::string("periodic")}) {
+  for (const std::string& y : {std::string("walls"), std::string("periodic"), std::string("walls, long")}) {
     for (const double skin : {0.2, 0.9, 8.0, 11.0}) {
       for (const double shift : {0.0, 0.37, 19.5}) {
         SCOPED_TRACE(y + " skin " + std::to_string(skin) + " shift " + std::to_string(shift));
-        Scene scene = small_scene(y);
+        Scene scene = y == "walls, long" ? small_scene("walls", {"box.lx=100"}) : small_scene(y);
         for (std::size_t i = 0; i < scene.bodies.size(); ++i) {
           scene.bodies.x[i] = std::fmod(scene.bodies.x[i] + shift, scene.model.box_x);
           if (y == "periodic") scene.bodies.y[i] = std::fmod(scene.bodies.y[i] + 0.5 * shift, scene.model.box_y);
