@@ -56,7 +56,8 @@ add_library(h5zstd_plugin MODULE zstd_filter.c)
 target_include_directories(h5zstd_plugin PRIVATE ${CMAKE_SOURCE_DIR})
 target_include_directories(h5zstd_plugin SYSTEM PRIVATE ${HDF5_INCLUDE_DIRS})
 target_compile_definitions(h5zstd_plugin PRIVATE DRAGSIM_ZSTD_PLUGIN ${HDF5_DEFINITIONS})
-target_link_libraries(h5zstd_plugin PRIVATE ${HDF5_C_LIBRARIES} dragsim_zstd)
+find_package(Threads REQUIRED)  # the filter's per-thread compression context
+target_link_libraries(h5zstd_plugin PRIVATE ${HDF5_C_LIBRARIES} dragsim_zstd Threads::Threads)
 set_target_properties(h5zstd_plugin PROPERTIES OUTPUT_NAME h5zstd PREFIX "lib"
   LIBRARY_OUTPUT_DIRECTORY "${DRAGSIM_HDF5_PLUGIN_DIR}" C_VISIBILITY_PRESET hidden)
 # Installed beside the binary's prefix, where an installed dragsim points its children

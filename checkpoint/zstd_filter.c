@@ -27,6 +27,18 @@ static pthread_once_t cctx_once = PTHREAD_ONCE_INIT;
 static int cctx_key_made = 0;
 static void free_cctx(void* cctx) { ZSTD_freeCCtx((ZSTD_CCtx*)cctx); }
 static void make_cctx_key(void) { cctx_key_made = pthread_key_create(&cctx_key, free_cctx) == 0; }
+#ifdef DRAGSIM_ZSTD_PLUGIN
+/* A plugin can be unloaded (H5close) while other threads live on: the key goes with it, so
+ * that no thread's exit calls free_cctx once it is unmapped (their contexts are then left
+ * behind; this thread's is freed). */
+__attribute__((destructor)) static void drop_cctx_key(void) {
+  if (!cctx_key_made) return;
+  ZSTD_freeCCtx((ZSTD_CCtx*)pthread_getspecific(cctx_key));
+  pthread_setspecific(cctx_key, NULL);
+  pthread_key_delete(cctx_key);
+  cctx_key_made = 0;
+}
+#endif
 static ZSTD_CCtx* thread_cctx(void) {
   if (pthread_once(&cctx_once, make_cctx_key) != 0 || !cctx_key_made) return NULL;
   ZSTD_CCtx* cctx = (ZSTD_CCtx*)pthread_getspecific(cctx_key);

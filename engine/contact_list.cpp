@@ -74,7 +74,7 @@ void ContactList::search(const Bodies& bodies, const Model& model, std::uint32_t
   const CellGrid& grid = grid_;
   const bool has_tracer = building_.has_tracer, periodic_y = model.y_boundary == YBoundary::periodic;
   const double skin = building_.skin, max_grain_radius = building_.max_grain_radius;
-  auto& row_ = out.row;
+  auto& partners = out.row;  // a's partners above it
   out.first.clear();
   out.second.clear();
   reserve_search(out, begin, end);
@@ -104,19 +104,19 @@ void ContactList::search(const Bodies& bodies, const Model& model, std::uint32_t
   };
 
   for (std::uint32_t a = begin; a < end; ++a) {
-    std::uint32_t count = 0;  // a's partners above it: row_[0, count)
+    std::uint32_t count = 0;  // a's partners above it: partners[0, count)
     const bool is_tracer = has_tracer && a == 0;
     if (is_tracer) {
-      row_.clear();
+      partners.clear();
       const double reach_max = bodies.radius[0] + max_grain_radius + tracer_skin(skin);
       const int cx0 = floor_cell((bodies.x[0] - reach_max) * grid.inv_size_x);
       const int cx1 = floor_cell((bodies.x[0] + reach_max) * grid.inv_size_x);
       const int cy0 = floor_cell((bodies.y[0] - reach_max) * grid.inv_size_y);
       const int cy1 = floor_cell((bodies.y[0] + reach_max) * grid.inv_size_y);
       visit_cells(cx0, cx1, cy0, cy1, [&](std::uint32_t b) {
-        if (within(0, b, bodies.radius[0] + bodies.radius[b] + tracer_skin(skin))) row_.push_back(b);
+        if (within(0, b, bodies.radius[0] + bodies.radius[b] + tracer_skin(skin))) partners.push_back(b);
       });
-      count = static_cast<std::uint32_t>(row_.size());
+      count = static_cast<std::uint32_t>(partners.size());
     } else {
       // The 3 x 3 cells around a's (fewer at a wall), each once: the same set as
       // visit_cells(cx - 1, cx + 1, cy - 1, cy + 1), without the integer divisions of its
@@ -156,8 +156,8 @@ void ContactList::search(const Bodies& bodies, const Model& model, std::uint32_t
       // half are below a and most are out of reach, and as branches these tests
       // mispredicted often (another fifth of a rebuild). The same tests as within() for
       // b > a, so the same pairs.
-      if (row_.size() < candidates) row_.resize(candidates);
-      std::uint32_t* kept = row_.data();
+      if (partners.size() < candidates) partners.resize(candidates);
+      std::uint32_t* kept = partners.data();
       const double xa = bodies.x[a], ya = bodies.y[a], ra = bodies.radius[a];
       for (int r = 0; r < run_count; ++r) {
         for (std::uint32_t k = runs[r][0]; k < runs[r][1]; ++k) {
@@ -171,10 +171,10 @@ void ContactList::search(const Bodies& bodies, const Model& model, std::uint32_t
         }
       }
     }
-    std::sort(row_.begin(), row_.begin() + count);
+    std::sort(partners.begin(), partners.begin() + count);
     for (std::uint32_t k = 0; k < count; ++k) {
       out.first.push_back(a);
-      out.second.push_back(row_[k]);
+      out.second.push_back(partners[k]);
     }
   }
 }
@@ -197,9 +197,10 @@ void ContactList::end_rebuild(const Bodies& bodies, std::span<SearchPart* const>
   new_second_.clear();
   new_first_.reserve(pairs);
   new_second_.reserve(pairs);
-  for (const SearchPart* part : parts) {
+  for (SearchPart* part : parts) {
     new_first_.insert(new_first_.end(), part->first.begin(), part->first.end());
     new_second_.insert(new_second_.end(), part->second.begin(), part->second.end());
+    *part = SearchPart{};  // given back before the merge's arrays are made
   }
 
   // Carry springs and touching flags over by merging the two sorted pair lists.
@@ -247,7 +248,6 @@ void ContactList::end_rebuild(const Bodies& bodies, std::span<SearchPart* const>
   decltype(cell_start_)().swap(cell_start_);
   decltype(cell_bodies_)().swap(cell_bodies_);
   decltype(row_)().swap(row_);
-  for (SearchPart* part : parts) *part = SearchPart{};
 
   n_at_build_ = n;
   x_at_build_ = bodies.x;

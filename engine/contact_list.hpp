@@ -32,8 +32,8 @@ class ContactList {
   // then search (any threads at once, each for its own range of first bodies, into its own
   // part), then end_rebuild (one thread, after every search) with parts that cover
   // [0, bodies) in ascending order. The list is the same as rebuild's, however it is split.
-  // Until end_rebuild returns, the list is the old one; a part that threw leaves it so.
-  struct SearchPart {
+  // Until end_rebuild, the list is the old one: a search that threw leaves it so.
+  struct alignas(64) SearchPart {  // a line of its own: each thread grows its part's vectors
     PageArray<std::uint32_t> first, second, row;
   };
   void begin_rebuild(const Bodies& bodies, const Model& model, bool has_tracer, double skin);

@@ -670,7 +670,7 @@ void Simulation::forget_drift_bounds() {
 // drift; then each step is one pass (force_pass) that evaluates the forces and, chunk by
 // chunk of bodies, goes on at once to the second half-kick and the next step's first
 // half-kick and drift. A team's step has one barrier (after the rebuild vote), besides
-// each thread's wait for the others' early pairs (force_pass), and a list rebuild one more.
+// each thread's wait for the others' early pairs (force_pass); a list rebuild adds three.
 void Simulation::advance(long steps, StepEnd end) { advance(steps, end, 0); }
 
 void Simulation::advance(long steps, StepEnd end, long sample_every) {
@@ -720,7 +720,7 @@ void Simulation::advance(long steps, StepEnd end, long sample_every) {
         rebuild_contacts_in_team(s, failure, failed_at);
         body_shares_.start(thread);
       }
-      if (failure) break;  // the same on every thread: read after the single's barrier
+      if (failure) break;  // the same on every thread: read after the rebuild's last barrier
       const bool last = s + 1 == steps;
       const long now = step_ + s + 1;
       const bool sampled = !last && sample_every > 0 && now % sample_every == 0;

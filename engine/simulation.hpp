@@ -218,8 +218,9 @@ class Simulation {
   struct RestoreTag {};
   Simulation(const Model& model, Bodies bodies, bool has_tracer, int threads, RestoreTag);
   void restore_touching_flags();
-  // after_drift: the bodies drifted since the last build (a step's rebuild), so an adaptive
-  // skin can be chosen from how far; otherwise (a new or restored engine) run.skin.
+  // after_drift: the bodies drifted since the last build, so an adaptive skin can be chosen
+  // from how far; otherwise (a new or restored engine) run.skin. A step's rebuild is
+  // rebuild_contacts_in_team, with list_skin(true).
   void rebuild_contacts(bool after_drift);
   // A step's rebuild, by every thread of the team (advance()); a throw ends in `failure`.
   void rebuild_contacts_in_team(long s, std::exception_ptr& failure, long& failed_at);

@@ -198,4 +198,62 @@ TEST(ContactList, ItsPairsAreThoseThatATestOfAllPairsKeeps) {
   }
 }
 
+// A team's rebuild: the search split into parts by ranges of first bodies, some empty, the
+// tracer alone or with grains, joined in order, gives one thread's list, springs and flags
+// carried over included (the springs set by hand, then the bodies moved a little).
+TEST(ContactList, ASearchSplitIntoPartsGivesTheSameListAsOneThreads) {
+  for (const std::string& y : {std::string("walls"), std::string("periodic")}) {
+    SCOPED_TRACE(y);
+    Scene scene = small_scene(y);
+    const auto n = static_cast<std::uint32_t>(scene.bodies.size());
+    const std::vector<std::vector<std::uint32_t>> splits = {
+        {0, n}, {0, 1, n}, {0, 0, 37, 37, n / 3, n}, {0, n / 2, n / 2 + 1, n, n}};
+    for (const auto& cuts : splits) {
+      SCOPED_TRACE("cuts of " + std::to_string(cuts.size() - 1) + " parts");
+      ContactList whole, split;
+      std::vector<ContactList::SearchPart> parts(cuts.size() - 1);
+      std::vector<ContactList::SearchPart*> part_list;
+      for (auto& part : parts) part_list.push_back(&part);
+      auto rebuild_split = [&](const Bodies& bodies) {
+        split.begin_rebuild(bodies, scene.model, scene.has_tracer, 0.3);
+        // In reverse, as threads may finish in any order.
+        for (std::size_t k = parts.size(); k-- > 0;) split.search(bodies, scene.model, cuts[k], cuts[k + 1], parts[k]);
+        split.end_rebuild(bodies, part_list);
+      };
+      Bodies bodies = scene.bodies;
+      for (int round = 0; round < 2; ++round) {
+        whole.rebuild(bodies, scene.model, scene.has_tracer, 0.3);
+        rebuild_split(bodies);
+        ASSERT_EQ(std::vector<std::uint32_t>(split.first.begin(), split.first.end()),
+                  std::vector<std::uint32_t>(whole.first.begin(), whole.first.end()));
+        ASSERT_EQ(std::vector<std::uint32_t>(split.second.begin(), split.second.end()),
+                  std::vector<std::uint32_t>(whole.second.begin(), whole.second.end()));
+        EXPECT_EQ(std::vector<std::uint32_t>(split.offsets.begin(), split.offsets.end()),
+                  std::vector<std::uint32_t>(whole.offsets.begin(), whole.offsets.end()));
+        EXPECT_EQ(std::vector<std::uint32_t>(split.incident.begin(), split.incident.end()),
+                  std::vector<std::uint32_t>(whole.incident.begin(), whole.incident.end()));
+        EXPECT_EQ(std::vector<double>(split.tangential_spring.begin(), split.tangential_spring.end()),
+                  std::vector<double>(whole.tangential_spring.begin(), whole.tangential_spring.end()));
+        EXPECT_EQ(std::vector<std::uint8_t>(split.touching.begin(), split.touching.end()),
+                  std::vector<std::uint8_t>(whole.touching.begin(), whole.touching.end()));
+        for (const auto& part : parts) EXPECT_EQ(part.first.capacity(), 0u) << "a part kept its room";
+        if (round == 1) {
+          long carried = 0;
+          for (double xi : whole.tangential_spring) carried += xi != 0.0;
+          EXPECT_GT(carried, 100) << "few springs were carried over";
+        }
+        // Springs and flags on every pair, then a small move: the next rebuild carries them.
+        for (std::size_t k = 0; k < whole.size(); ++k) {
+          whole.tangential_spring[k] = split.tangential_spring[k] = 1e-3 * static_cast<double>(k + 1);
+          whole.touching[k] = split.touching[k] = static_cast<std::uint8_t>(k % 3);
+        }
+        for (std::size_t i = 0; i < bodies.size(); ++i) {
+          bodies.x[i] = std::fmod(bodies.x[i] + 0.05 * std::sin(static_cast<double>(i)) + scene.model.box_x, scene.model.box_x);
+          bodies.y[i] += 0.05 * std::cos(static_cast<double>(i));
+        }
+      }
+    }
+  }
+}
+
 }  // namespace
