@@ -156,18 +156,21 @@ std::vector<std::pair<std::uint32_t, std::uint32_t>> pairs_by_all_pairs(const Sc
 
 // The cell search finds each pair in reach once, in canonical order, whatever the cells:
 // many (skin 0.2), three along a periodic axis (each neighbour line wraps), and one or two
-// rows between walls; numbered along x (40 x 30 between walls) or along y (periodic, and
-// 100 x 30 between walls: the ids' axis, packing.hpp); with the bodies moved along x and y
-// so that they sit on the seams.
+// rows between walls; numbered along x (40 x 30 between walls, 40 x 50 periodic) or along
+// y (40 x 30 periodic, 100 x 30 between walls: the ids' axis, packing.hpp); with the bodies
+// moved along x and y so that they sit on the seams.
 TEST(ContactList, ItsPairsAreThoseThatATestOfAllPairsKeeps) {
-  for (const std::string& y : {std::string("walls"), std::string("periodic"), std::string("walls, long")}) {
+  for (const std::string& y :
+       {std::string("walls"), std::string("periodic"), std::string("walls, long"), std::string("periodic, tall")}) {
     for (const double skin : {0.2, 0.9, 8.0, 11.0}) {
       for (const double shift : {0.0, 0.37, 19.5}) {
         SCOPED_TRACE(y + " skin " + std::to_string(skin) + " shift " + std::to_string(shift));
-        Scene scene = y == "walls, long" ? small_scene("walls", {"box.lx=100"}) : small_scene(y);
+        Scene scene = y == "walls, long"      ? small_scene("walls", {"box.lx=100"})
+                      : y == "periodic, tall" ? small_scene("periodic", {"box.ly=50"})
+                                              : small_scene(y);
         for (std::size_t i = 0; i < scene.bodies.size(); ++i) {
           scene.bodies.x[i] = std::fmod(scene.bodies.x[i] + shift, scene.model.box_x);
-          if (y == "periodic") scene.bodies.y[i] = std::fmod(scene.bodies.y[i] + 0.5 * shift, scene.model.box_y);
+          if (y.starts_with("periodic")) scene.bodies.y[i] = std::fmod(scene.bodies.y[i] + 0.5 * shift, scene.model.box_y);
         }
         ContactList list;
         try {
