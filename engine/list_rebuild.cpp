@@ -39,9 +39,10 @@ void Simulation::rebuild_contacts(bool after_drift) {
 }
 
 // A step's rebuild by the whole team (every thread calls it): the cells on one thread, the
-// search for pairs split among the threads by ranges of first bodies (about four fifths of
-// a rebuild's time), the rest on one thread. The same list as one thread's ContactList::rebuild. A
-// throw on any thread ends in `failure` (the same on every thread when this returns).
+// search for pairs split among the threads by ranges of first bodies (about three quarters
+// of a rebuild's time on one thread), the rest on one thread. The same list as one
+// thread's ContactList::rebuild. A throw on any thread ends in `failure` (the same on every
+// thread when this returns).
 void Simulation::rebuild_contacts_in_team(long s, std::exception_ptr& failure, long& failed_at) {
   const int thread = omp_get_thread_num(), team = omp_get_num_threads();
   const auto n = bodies_.size();
