@@ -12,6 +12,17 @@
 
 namespace dragsim {
 
+// Calls f(pair array, its saved copy in h) for each pair array that a head start changes:
+// springs, forces (f_t only with friction: without it there is no pair_ft_) and flags.
+template <class F>
+void Simulation::for_each_saved(Headstart& h, F f) {
+  f(contacts_.tangential_spring.data(), h.spring);
+  f(pair_fx_.data(), h.fx);
+  f(pair_fy_.data(), h.fy);
+  if (model_.frictional_grains()) f(pair_ft_.data(), h.ft);
+  f(contacts_.touching.data(), h.touching);
+}
+
 void Simulation::prepare_headstart(Headstart& h, std::uint64_t pass) {
   const int team = omp_get_num_threads();
   if (!use_headstart_ || team == 1 || team > cpus_ || team != threads_) return;
@@ -41,8 +52,7 @@ void Simulation::reserve_headstarts() {
     if (static_cast<long>(h.spring.size()) >= std::min(n, kHeadstartMostPairs)) continue;
     // Rebuilds may add pairs; at most kHeadstartMostPairs (a longer wait is rare).
     const auto room = static_cast<std::size_t>(std::min(n + n / 4 + kHeadstartPairs, kHeadstartMostPairs));
-    for (auto* v : {&h.spring, &h.fx, &h.fy, &h.ft}) v->resize(room);
-    h.touching.resize(room);
+    for_each_saved(h, [room](const auto*, auto& saved) { saved.resize(room); });
   }
 }
 
@@ -52,12 +62,8 @@ bool Simulation::headstart_some(Headstart& h) {
   const long to = std::min({h.end, from + kHeadstartPairs, from + room});
   if (to <= from) return false;
   const auto at = static_cast<std::ptrdiff_t>(from - h.from);
-  const bool friction = model_.frictional_grains();  // without it there is no pair_ft_
-  std::copy(contacts_.tangential_spring.data() + from, contacts_.tangential_spring.data() + to, h.spring.begin() + at);
-  std::copy(pair_fx_.data() + from, pair_fx_.data() + to, h.fx.begin() + at);
-  std::copy(pair_fy_.data() + from, pair_fy_.data() + to, h.fy.begin() + at);
-  if (friction) std::copy(pair_ft_.data() + from, pair_ft_.data() + to, h.ft.begin() + at);
-  std::copy(contacts_.touching.data() + from, contacts_.touching.data() + to, h.touching.begin() + at);
+  for_each_saved(h, [&](const auto* pairs, auto& saved) { std::copy(pairs + from, pairs + to, saved.begin() + at); });
+  const bool friction = model_.frictional_grains();
   for_each_gap(*h.early, h.run, from, to, [&](long a, long b) {
     if (friction) pair_forces<true>(a, b);
     else pair_forces<false>(a, b);
@@ -70,11 +76,7 @@ bool Simulation::headstart_some(Headstart& h) {
 void Simulation::undo_headstart(Headstart& h) {
   if (h.pass != 0 && h.until > h.from) {
     const auto n = static_cast<std::ptrdiff_t>(h.until - h.from);
-    std::copy(h.spring.begin(), h.spring.begin() + n, contacts_.tangential_spring.data() + h.from);
-    std::copy(h.fx.begin(), h.fx.begin() + n, pair_fx_.data() + h.from);
-    std::copy(h.fy.begin(), h.fy.begin() + n, pair_fy_.data() + h.from);
-    if (model_.frictional_grains()) std::copy(h.ft.begin(), h.ft.begin() + n, pair_ft_.data() + h.from);
-    std::copy(h.touching.begin(), h.touching.begin() + n, contacts_.touching.data() + h.from);
+    for_each_saved(h, [&](auto* pairs, const auto& saved) { std::copy(saved.begin(), saved.begin() + n, pairs + h.from); });
     ++h.undone;
   }
   h.pass = 0;

@@ -218,13 +218,14 @@ class Simulation {
   struct RestoreTag {};
   Simulation(const Model& model, Bodies bodies, bool has_tracer, int threads, RestoreTag);
   void restore_touching_flags();
-  // after_drift: the bodies drifted since the last build, so an adaptive skin can be chosen
-  // from how far; otherwise (a new or restored engine) run.skin. A step's rebuild is
-  // rebuild_contacts_in_team, with list_skin(true).
-  void rebuild_contacts(bool after_drift);
+  // The list of a new or restored engine, at run.skin. A step's rebuild is
+  // rebuild_contacts_in_team, which may choose an adaptive skin (list_skin).
+  void rebuild_contacts();
   // A step's rebuild, by every thread of the team (advance()); a throw ends in `failure`.
   void rebuild_contacts_in_team(long s, std::exception_ptr& failure, long& failed_at);
-  double list_skin(bool after_drift) const;  // the skin of the next build
+  // The skin of the next build; after_drift: the bodies drifted since the last one, so an
+  // adaptive skin can be chosen from how far (otherwise run.skin).
+  double list_skin(bool after_drift) const;
   void after_list_rebuild();
   double largest_squared_drift(long begin, long end) const;
   // Body i's overlap with the nearer wall (negative when apart): largest_overlap() and
@@ -277,6 +278,7 @@ class Simulation {
   // The head start's pairs as they were before it (a rebuild follows, which must carry
   // their springs over as the pass left them, and a failed one leaves the pass's forces).
   void undo_headstart(Headstart& h);
+  template <class F> void for_each_saved(Headstart& h, F f);
   // The pairs [from, end) that force_pass computes in the first chunk of these shares
   // (early runs included).
   std::pair<long, long> first_chunk_pairs(Share share, Share pairs) const;
