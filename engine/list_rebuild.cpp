@@ -31,10 +31,8 @@ double Simulation::largest_squared_drift(long begin, long end) const {
   return worst;
 }
 
-// A rebuild renumbers the pairs, so the per-pair force buffers start again from +0: the
-// force loop writes a buffer only while its pair touches or as it parts.
-void Simulation::rebuild_contacts(bool after_drift) {
-  contacts_.rebuild(bodies_, model_, has_tracer_, list_skin(after_drift));
+void Simulation::rebuild_contacts() {
+  contacts_.rebuild(bodies_, model_, has_tracer_, list_skin(false));
   after_list_rebuild();
 }
 
@@ -110,6 +108,8 @@ double Simulation::list_skin(bool after_drift) const {
 }
 
 // What a rebuild of the list leaves to the engine: the new pairs' tables and force buffers.
+// A rebuild renumbers the pairs, so the per-pair force buffers start again from +0: the
+// force loop writes a buffer only while its pair touches or as it parts.
 void Simulation::after_list_rebuild() {
   ++list_serial_;  // every thread's early pairs are found again
   {

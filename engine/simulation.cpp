@@ -50,7 +50,7 @@ void for_each_flagged(const std::uint8_t* flags, long begin, long end, std::uint
 
 Simulation::Simulation(const Model& model, Bodies bodies, bool has_tracer, int threads)
     : Simulation(model, std::move(bodies), has_tracer, threads, RestoreTag{}) {
-  rebuild_contacts(false);
+  rebuild_contacts();
   force_pass(AfterForces::nothing, 0);  // outside a team: no pass number
 }
 
@@ -173,7 +173,7 @@ Simulation Simulation::restore(const Model& model, EngineState state, bool has_t
     }
   }
   sim.step_now_ = sim.step_;
-  sim.rebuild_contacts(false);
+  sim.rebuild_contacts();
   // Put the springs back on their pairs (both lists are in canonical order).
   std::size_t q = 0;
   for (const TangentialSpring& s : state.springs) {
