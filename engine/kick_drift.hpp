@@ -23,6 +23,9 @@ struct KickDriftArgs {
   int classes;
   double h, dt, lx, ly, plate_dv;   // plate_dv = mu g h
   bool periodic_y;
+  // false where omega and torque stay +0 (Simulation::spins_are_zero_for_good): the loop
+  // then neither loads nor stores them, and the kick's +0 * factors + +0 * factors is +0.
+  bool spins = true;
 };
 
 // The vector loop looks the factors up in registers: scenes with more distinct bodies (a

@@ -68,11 +68,14 @@ double kick_drift_avx512(const KickDriftArgs& a, long begin, long end, long firs
     const __m512i kind = _mm512_cvtepu32_epi64(_mm256_loadu_si256(reinterpret_cast<const __m256i*>(a.kick_class + i)));
     const Factors f{_mm512_permutexvar_pd(kind, inv_mass_of), _mm512_permutexvar_pd(kind, spin_decay_of),
                     _mm512_permutexvar_pd(kind, spin_gain_of)};
-    const __m512d fx = _mm512_loadu_pd(a.fx + i), fy = _mm512_loadu_pd(a.fy + i), torque = _mm512_loadu_pd(a.torque + i);
-    __m512d omega = _mm512_loadu_pd(a.omega + i), vx = _mm512_loadu_pd(a.vx + i), vy = _mm512_loadu_pd(a.vy + i);
+    const __m512d fx = _mm512_loadu_pd(a.fx + i), fy = _mm512_loadu_pd(a.fy + i);
+    // Without spins, omega and torque are +0 in memory: the same values without the loads.
+    const __m512d torque = a.spins ? _mm512_loadu_pd(a.torque + i) : _mm512_setzero_pd();
+    __m512d omega = a.spins ? _mm512_loadu_pd(a.omega + i) : _mm512_setzero_pd();
+    __m512d vx = _mm512_loadu_pd(a.vx + i), vy = _mm512_loadu_pd(a.vy + i);
     if (FinishPendingKick) kick8<PlateFriction>(omega, vx, vy, fx, fy, torque, f, h, plate_dv);
     kick8<PlateFriction>(omega, vx, vy, fx, fy, torque, f, h, plate_dv);
-    _mm512_storeu_pd(a.omega + i, omega);
+    if (a.spins) _mm512_storeu_pd(a.omega + i, omega);
     _mm512_storeu_pd(a.vx + i, vx);
     _mm512_storeu_pd(a.vy + i, vy);
     _mm512_storeu_pd(a.x + i, wrap8(_mm512_add_pd(_mm512_loadu_pd(a.x + i), _mm512_mul_pd(dt, vx)), a.image_x + i, lx));

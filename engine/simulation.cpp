@@ -52,6 +52,7 @@ Simulation::Simulation(const Model& model, Bodies bodies, bool has_tracer, int t
     : Simulation(model, std::move(bodies), has_tracer, threads, RestoreTag{}) {
   rebuild_contacts();
   force_pass(AfterForces::nothing, 0);  // outside a team: no pass number
+  spins_stay_zero_ = spins_are_zero_for_good();  // the pass may have zeroed a torque given
 }
 
 // Everything but the first force evaluation: factors, drives and the constant forces.
@@ -119,7 +120,27 @@ Simulation::Simulation(const Model& model, Bodies bodies, bool has_tracer, int t
     external_.push_back({0, -model_.tracer_force, 0.0});
   for (std::size_t b = has_tracer_ ? 1 : 0; b < n; ++b) grain_mass_ += bodies_.mass[b];
   sum_grain_momentum();
+  spins_stay_zero_ = spins_are_zero_for_good();
 }
+
+// A scene with no tangential force anywhere (frictionless grains, and no walls with
+// friction) has no torque: each gather writes torque +0, and each half-kick makes omega
+// omega spin_decay + (+0) spin_gain. Where every omega and torque is +0 already, and each
+// class's factors are finite and not negative (so that +0 times them is +0), that is +0
+// again, for every body at every step. The step then neither reads nor writes them; the
+// bits are those of the full kick (Determinism.SpinFreeStepsSkipOmegaAndTorqueWithTheSameBits).
+bool Simulation::spins_are_zero_for_good() const {
+  if (model_.frictional_grains() || (model_.has_walls() && model_.wall_friction > 0.0)) return false;
+  for (const KickFactors& f : kick_factors_)
+    for (double v : {f.spin_decay, f.spin_gain})
+      if (!std::isfinite(v) || std::signbit(v)) return false;
+  const Bodies& b = bodies_;
+  for (std::size_t i = 0; i < b.size(); ++i)
+    if (std::bit_cast<std::uint64_t>(b.omega[i]) != 0 || std::bit_cast<std::uint64_t>(b.torque[i]) != 0) return false;
+  return true;
+}
+
+void Simulation::set_spin_skipping(bool on) { spins_stay_zero_ = on && spins_are_zero_for_good(); }
 
 // The grains' momentum per block, in the order the half-kick sums it (also at construction,
 // so that a fresh or restored engine reports its start state).
@@ -355,10 +376,10 @@ bool Simulation::force_pass(AfterForces next, std::uint64_t pass) {
       wait_for_early_pairs(pass);
       waited = true;
     }
-    if (friction && walls) gather_forces<true, true>(a, b);
-    else if (friction) gather_forces<true, false>(a, b);
-    else if (walls) gather_forces<false, true>(a, b);
-    else gather_forces<false, false>(a, b);
+    if (friction && walls) gather_forces<true, true, true>(a, b);
+    else if (friction) gather_forces<true, false, true>(a, b);
+    else if (walls) spins_stay_zero_ ? gather_forces<false, true, false>(a, b) : gather_forces<false, true, true>(a, b);
+    else spins_stay_zero_ ? gather_forces<false, false, false>(a, b) : gather_forces<false, false, true>(a, b);
     add_constant_forces(a, b);
     switch (next) {
       case AfterForces::kick_drift:
@@ -443,7 +464,7 @@ void Simulation::add_constant_forces(long begin, long end) {
 
 // Bodies [begin, end), begin on a sum block: per body, its pair forces by ascending
 // partner id, then walls and torque.
-template <bool Friction, bool Walls>
+template <bool Friction, bool Walls, bool Spins>
 [[gnu::noinline]] void Simulation::gather_forces(long begin, long end) {
   constexpr bool friction = Friction, walls = Walls;
   Bodies& b = bodies_;
@@ -515,7 +536,7 @@ template <bool Friction, bool Walls>
     }
     force_x[i] = fx;
     force_y[i] = fy;
-    torque_out[i] = torque;
+    if (Spins) torque_out[i] = torque;  // else it is +0, as the array holds (spins_stay_zero_)
   }
 }
 
@@ -601,7 +622,8 @@ double Simulation::kick_drift(long begin, long end) {
     const long vector_end = begin + (end - begin) / 8 * 8;
     const KickDriftArgs args{b.x.data(), b.y.data(), b.vx.data(), b.vy.data(), b.omega.data(),
                              b.fx.data(), b.fy.data(), b.torque.data(), b.image_x.data(), b.image_y.data(),
-                             kind, factors, static_cast<int>(kick_factors_.size()), h, dt, lx, ly, plate_dv, periodic_y};
+                             kind, factors, static_cast<int>(kick_factors_.size()), h, dt, lx, ly, plate_dv, periodic_y,
+                             !spins_stay_zero_};
     fastest = kick_drift_avx512<PlateFriction, FinishPendingKick>(args, begin, vector_end, first_grain);
     i = vector_end;
   }

@@ -141,6 +141,11 @@ class Simulation {
   // Whether a team thread that waits at a step's vote computes its next pass's first pairs
   // meanwhile (Headstart; on by default). The bits are the same either way.
   void set_headstart(bool on) { use_headstart_ = on; }
+  // Whether the step skips the bodies' omega and torque, which stay +0 in a scene without
+  // tangential forces that starts with them +0 (spins_are_zero_for_good()). On where it
+  // applies; `on` = false makes the step read and write them all. The bits are the same.
+  void set_spin_skipping(bool on);
+  bool skips_spins() const { return spins_stay_zero_; }
   // Since construction: pairs computed ahead by waiting threads, and head starts put back
   // before a rebuild (tests check that both happen).
   struct HeadstartCounts {
@@ -255,7 +260,8 @@ class Simulation {
   // starts a block (every share and chunk end), else a search from `from`.
   long first_pair_of(long body, long from = 0) const;
   // Per body, its pair forces by ascending partner id, then walls and torque.
-  template <bool Friction, bool Walls> [[gnu::noinline]] void gather_forces(long begin, long end);
+  // Spins = false: the torque, +0 for good (spins_stay_zero_), is not stored.
+  template <bool Friction, bool Walls, bool Spins> [[gnu::noinline]] void gather_forces(long begin, long end);
   void add_constant_forces(long begin, long end);
   template <bool PlateFriction> void half_kick(long begin, long end);
   template <bool PlateFriction, bool FinishPendingKick> double kick_drift(long begin, long end);
@@ -337,6 +343,8 @@ class Simulation {
   std::vector<ContactList::SearchPart> search_parts_;  // a team rebuild's, per thread
   std::vector<std::exception_ptr> search_failures_;
   bool use_headstart_ = true;
+  bool spins_stay_zero_ = false;  // set at construction (spins_are_zero_for_good)
+  bool spins_are_zero_for_good() const;
   long list_serial_ = 0;  // counts list rebuilds, for early_pairs()
   // Per thread: the number of the last pass whose early pairs it has done; one line each.
   std::vector<PassFlag> pass_flags_;

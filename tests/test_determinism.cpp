@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <bit>
 #include <cstring>
 #include <cmath>
 #include <cstdio>
@@ -953,4 +954,114 @@ TEST(Determinism, AnEngineAssignedFromAnotherStepsAsItsSourceWould) {
     a.advance(20, StepEnd::complete);
     ASSERT_EQ(a.state_digest(), reference.state_digest()) << "repeat " << repeat;
   }
+}
+
+// A scene without tangential forces whose omegas and torques start at +0 keeps them +0 for
+// good, so its step skips them (Simulation::spins_are_zero_for_good). The skipping engine
+// must step bitwise as one that reads and writes them all: with walls and periodic, plate
+// friction, no rolling resistance, list rebuilds, samples inside advances, kick-pending
+// ends, 1 to 3 threads, and the scalar pair kernel (which keeps the scalar kick).
+TEST(Determinism, SpinFreeStepsSkipOmegaAndTorqueWithTheSameBits) {
+  Lcg rng(99);
+  const std::vector<std::vector<std::string>> scenes = {
+      {"grains.mu_s=0", "walls.mu_s=0"},
+      {"grains.mu_s=0", "walls.mu_s=0", "plate.mu=1e-3"},
+      {"grains.mu_s=0", "box.y_boundary=periodic"},
+      {"grains.mu_s=0", "box.y_boundary=periodic", "contact.rolling_resistance=0"},
+  };
+  for (const auto& overrides : scenes) {
+    const std::string name = overrides.back();
+    const Scenario s = rebuilding_scenario({name.c_str(), overrides, 0});
+    const SceneSetup setup = build_scene(s, "");
+    for (const int threads : {1, 2, 3}) {
+      for (const PairKernel kernel : {PairKernel::automatic, PairKernel::scalar}) {
+        Simulation skipping(s.model(), setup.bodies, setup.has_tracer, threads);
+        Simulation full(s.model(), setup.bodies, setup.has_tracer, threads);
+        full.set_spin_skipping(false);
+        ASSERT_TRUE(skipping.skips_spins()) << name;
+        ASSERT_FALSE(full.skips_spins()) << name;
+        for (Simulation* sim : {&skipping, &full}) sim->set_pair_kernel(kernel);
+        long completes = 0;
+        while (full.step_count() < 900) {
+          const long steps = 1 + rng.next(40);
+          const bool complete = rng.next(3) == 0;
+          const long end_step = full.step_count() + steps;
+          // A sample step that ends an advance must end it complete.
+          const StepEnd end = complete || end_step % 10 == 0 ? StepEnd::complete : StepEnd::kick_pending;
+          skipping.advance(steps, end, 10);
+          full.advance(steps, end, 10);
+          ASSERT_EQ(skipping.samples().size(), full.samples().size());
+          for (std::size_t k = 0; k < full.samples().size(); ++k) {
+            ASSERT_EQ(skipping.samples()[k].vx, full.samples()[k].vx) << name << ", step " << full.samples()[k].step;
+            ASSERT_EQ(skipping.samples()[k].forces.tracer_contact_x, full.samples()[k].forces.tracer_contact_x) << name;
+          }
+          if (end == StepEnd::complete) {
+            ++completes;
+            ASSERT_EQ(skipping.state_digest(), full.state_digest())
+                << name << ", threads " << threads << ", step " << full.step_count();
+          }
+        }
+        skipping.complete_kick();
+        full.complete_kick();
+        EXPECT_EQ(skipping.state_digest(), full.state_digest()) << name << ", threads " << threads;
+        EXPECT_GT(completes, 5) << name;
+        EXPECT_GT(skipping.contacts().rebuild_count(), 2) << name << ": rebuilds inside advances";
+        for (std::size_t i = 0; i < skipping.bodies().size(); ++i) {
+          ASSERT_EQ(std::bit_cast<std::uint64_t>(skipping.bodies().omega[i]), 0u) << name << ": body " << i;
+          ASSERT_EQ(std::bit_cast<std::uint64_t>(skipping.bodies().torque[i]), 0u) << name << ": body " << i;
+        }
+      }
+    }
+  }
+}
+
+// Where a spin can be or become nonzero, no step skips them: tangential forces between
+// grains or at the walls, an omega given at the start (it decays under rolling
+// resistance), a -0 (the kick turns it into +0), a torque left by a frictional run.
+TEST(Determinism, SpinsAreSkippedOnlyWhereTheyStayZero) {
+  auto skips = [](const std::vector<std::string>& overrides, auto&& edit) {
+    const Scenario s = ci_scenario(overrides);
+    SceneSetup setup = build_scene(s, "");
+    edit(setup.bodies);
+    Simulation sim(s.model(), setup.bodies, setup.has_tracer, 1);
+    sim.set_spin_skipping(true);  // asks; granted only where it applies
+    // Whatever it chose, its steps are those of the full kick.
+    Simulation full(s.model(), setup.bodies, setup.has_tracer, 1);
+    full.set_spin_skipping(false);
+    sim.run(150);
+    full.run(150);
+    EXPECT_EQ(sim.state_digest(), full.state_digest()) << overrides.size() << " overrides";
+    return sim.skips_spins();
+  };
+  auto as_built = [](Bodies&) {};
+  EXPECT_TRUE(skips({"grains.mu_s=0", "walls.mu_s=0"}, as_built));
+  EXPECT_TRUE(skips({"grains.mu_s=0", "box.y_boundary=periodic"}, as_built));
+  EXPECT_FALSE(skips({}, as_built)) << "frictional grains";
+  EXPECT_FALSE(skips({"grains.mu_s=0"}, as_built)) << "friction at the walls";
+  EXPECT_FALSE(skips({"grains.mu_s=0", "walls.mu_s=0"}, [](Bodies& b) { b.omega[7] = 0.25; })) << "an omega given";
+  EXPECT_FALSE(skips({"grains.mu_s=0", "walls.mu_s=0"}, [](Bodies& b) { b.omega[7] = -0.0; })) << "a -0 omega";
+
+  // The given omega decays as the full kick has it (exp(-zeta h / I) per half-kick).
+  {
+    const Scenario s = ci_scenario({"grains.mu_s=0", "walls.mu_s=0"});
+    SceneSetup setup = build_scene(s, "");
+    setup.bodies.omega[7] = 0.25;
+    Simulation sim(s.model(), setup.bodies, setup.has_tracer, 1);
+    sim.run(10);
+    EXPECT_GT(sim.bodies().omega[7], 0.0);
+    EXPECT_LT(sim.bodies().omega[7], 0.25);
+  }
+  // A frictional run's state under a frictionless model: its torques and omegas are not 0.
+  const Scenario frictional = ci_scenario({"walls.mu_s=0"});
+  const SceneSetup setup = build_scene(frictional, "");
+  Simulation run(frictional.model(), setup.bodies, setup.has_tracer, 1);
+  run.run(200);
+  const Scenario frictionless = ci_scenario({"grains.mu_s=0", "walls.mu_s=0"});
+  Simulation branch = Simulation::restore(frictionless.model(), run.snapshot(), setup.has_tracer, 1);
+  EXPECT_FALSE(branch.skips_spins());
+  Simulation reference = Simulation::restore(frictionless.model(), run.snapshot(), setup.has_tracer, 1);
+  reference.set_spin_skipping(false);
+  branch.run(300);
+  reference.run(300);
+  EXPECT_EQ(branch.state_digest(), reference.state_digest());
 }

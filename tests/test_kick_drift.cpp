@@ -6,6 +6,7 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <bit>
 #include <cmath>
 #include <cstring>
 #include <limits>
@@ -181,4 +182,41 @@ TEST(KickDrift, VectorLoopRefusesARangeOfPartGroups) {
   Arrays b = make_bodies(factors, 0.0);
   const KickDriftArgs a = args_for(b, factors, true, 0.0);
   EXPECT_THROW((kick_drift_avx512<false, false>(a, 0, 13, 1)), std::invalid_argument);
+}
+
+// Without spins (KickDriftArgs::spins false, for a scene whose omegas and torques stay +0)
+// the vector loop neither reads nor writes omega and torque: with both +0 it gives the
+// scalar loop's bits, and NaNs put in their arrays afterwards are neither read (they would
+// reach v through nothing, but omega through the kick) nor overwritten.
+TEST(KickDrift, WithoutSpinsTheVectorLoopLeavesOmegaAndTorqueAlone) {
+  if (!cpu_has_avx512()) GTEST_SKIP() << "this CPU has no AVX-512: the kick-drift runs scalar here";
+  for (const double plate_dv : {0.0, 0.004}) {
+    std::vector<KickFactors> factors;
+    Arrays scalar = make_bodies(factors, plate_dv);
+    std::fill(scalar.omega.begin(), scalar.omega.end(), 0.0);
+    std::fill(scalar.torque.begin(), scalar.torque.end(), 0.0);
+    Arrays vector = scalar;
+    const double nan = std::numeric_limits<double>::quiet_NaN();
+    std::fill(vector.omega.begin(), vector.omega.end(), nan);
+    std::fill(vector.torque.begin(), vector.torque.end(), nan);
+    const KickDriftArgs sa = args_for(scalar, factors, true, plate_dv);
+    KickDriftArgs va = args_for(vector, factors, true, plate_dv);
+    va.spins = false;
+    const double want = plate_dv > 0.0 ? scalar_kick_drift<true, true>(scalar, factors, sa, 0, 56, 1)
+                                       : scalar_kick_drift<false, true>(scalar, factors, sa, 0, 56, 1);
+    const double got = plate_dv > 0.0 ? kick_drift_avx512<true, true>(va, 0, 56, 1)
+                                      : kick_drift_avx512<false, true>(va, 0, 56, 1);
+    EXPECT_EQ(std::memcmp(&want, &got, 8), 0) << "largest v^2: " << want << " against " << got;
+    scalar.x.resize(56), scalar.y.resize(56), scalar.vx.resize(56), scalar.vy.resize(56);
+    for (auto* v : {&vector.x, &vector.y, &vector.vx, &vector.vy}) v->resize(56);
+    EXPECT_TRUE(same_bits(scalar.x, vector.x));
+    EXPECT_TRUE(same_bits(scalar.y, vector.y));
+    EXPECT_TRUE(same_bits(scalar.vx, vector.vx));
+    EXPECT_TRUE(same_bits(scalar.vy, vector.vy));
+    for (long i = 0; i < 56; ++i) {
+      ASSERT_EQ(std::bit_cast<std::uint64_t>(scalar.omega[i]), 0u) << "the full kick keeps omega +0: body " << i;
+      ASSERT_TRUE(std::isnan(vector.omega[i])) << "omega written: body " << i;
+      ASSERT_TRUE(std::isnan(vector.torque[i])) << "torque written: body " << i;
+    }
+  }
 }
