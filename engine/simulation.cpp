@@ -208,6 +208,7 @@ Simulation Simulation::restore(const Model& model, EngineState state, bool has_t
     sim.contacts_.tangential_spring[q] = s.xi;
   }
   sim.restore_touching_flags();
+  sim.drop_springs_of_contacts_apart();
   sim.pair_forces_known_ = false;  // no evaluation yet: the pair buffers are empty
   return sim;
 }
@@ -506,7 +507,7 @@ template <bool Friction, bool Walls, bool Spins>
         fy += w.fn;
         wall_fx -= w.ft;
         torque -= r * w.ft;
-      } else {
+      } else if (was & 1u) {  // it parted: a wall spring is nonzero only while touching
         wall_spring_bottom_[i] = 0.0;
       }
       const double top_overlap = b.y[i] + r - ly;
@@ -518,7 +519,7 @@ template <bool Friction, bool Walls, bool Spins>
         fy -= w.fn;
         wall_fx += w.ft;
         torque -= r * w.ft;
-      } else {
+      } else if (was & 2u) {
         wall_spring_top_[i] = 0.0;
       }
       block_wall += wall_fx;
@@ -900,6 +901,24 @@ void Simulation::restore_touching_flags() {
     for (std::size_t i = 0; i < b.size(); ++i)
       wall_touching_[i] = static_cast<std::uint8_t>((b.radius[i] - b.y[i] > 0.0 ? 1u : 0u) |
                                                     (b.y[i] + b.radius[i] - model_.box_y > 0.0 ? 2u : 0u));
+}
+
+// A step keeps a spring nonzero only while its contact touches: it zeroes a pair's spring
+// when the pair parts, a wall's when the body leaves it, and leaves those apart alone. A
+// saved run's springs hold to that, but a branch that moves a wall or changes a radius may
+// leave a spring on a contact that is now apart; dropped here, as the contact is gone. (A
+// pair loop that left it would use it if the pair touched again, and the vector loops,
+// which rewrite such pairs with +0 when they share a vector with a touching pair, would
+// then differ from the scalar loop.)
+void Simulation::drop_springs_of_contacts_apart() {
+  const std::size_t pairs = contacts_.size();
+  for (std::size_t k = 0; k < pairs; ++k)
+    if (!(contacts_.touching[k] & 1u)) contacts_.tangential_spring[k] = 0.0;
+  if (!model_.has_walls()) return;
+  for (std::size_t i = 0; i < bodies_.size(); ++i) {
+    if (!(wall_touching_[i] & 1u)) wall_spring_bottom_[i] = 0.0;
+    if (!(wall_touching_[i] & 2u)) wall_spring_top_[i] = 0.0;
+  }
 }
 
 void Simulation::list_contact_changes(bool on) {

@@ -223,6 +223,7 @@ class Simulation {
   struct RestoreTag {};
   Simulation(const Model& model, Bodies bodies, bool has_tracer, int threads, RestoreTag);
   void restore_touching_flags();
+  void drop_springs_of_contacts_apart();  // after restore_touching_flags()
   // The list of a new or restored engine, at run.skin. A step's rebuild is
   // rebuild_contacts_in_team, which may choose an adaptive skin (list_skin).
   void rebuild_contacts();

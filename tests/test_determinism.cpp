@@ -1065,3 +1065,59 @@ TEST(Determinism, SpinsAreSkippedOnlyWhereTheyStayZero) {
   reference.run(300);
   EXPECT_EQ(branch.state_digest(), reference.state_digest());
 }
+
+// A saved state may carry a spring on a contact that is apart in the engine it is restored
+// into (a branch that moves a wall or changes a radius). Restore drops it, as the contact
+// is gone; a plain resume has none. Kept, it would be read when the contact touched again
+// (the step zeroes a wall spring only when its body leaves the wall), and the vector pair
+// loops, which rewrite a pair apart with +0 when it shares a vector with a touching pair,
+// would differ from the scalar loop.
+TEST(Determinism, RestoreDropsTheSpringsOfContactsApart) {
+  const Scenario s = ci_scenario();  // frictional grains and walls
+  const SceneSetup setup = build_scene(s, "");
+  Simulation run(s.model(), setup.bodies, setup.has_tracer, 1);
+  run.run(300);
+  const EngineState saved = run.snapshot();
+  // A plain resume keeps every spring.
+  {
+    const EngineState again = Simulation::restore(s.model(), saved, setup.has_tracer, 1).snapshot();
+    ASSERT_EQ(again.springs.size(), saved.springs.size());
+    EXPECT_EQ(std::memcmp(again.wall_spring_bottom.data(), saved.wall_spring_bottom.data(),
+                          saved.wall_spring_bottom.size() * sizeof(double)), 0);
+    EXPECT_EQ(std::memcmp(again.wall_spring_top.data(), saved.wall_spring_top.data(),
+                          saved.wall_spring_top.size() * sizeof(double)), 0);
+  }
+  // Stale springs: on a grain in the middle of the box at both walls, and on candidate pairs
+  // that are apart, one of them sharing a vector of eight with touching pairs.
+  EngineState stale = saved;
+  const Bodies& b = run.bodies();
+  std::uint32_t middle = 0;
+  for (std::uint32_t i = 1; i < b.size() && middle == 0; ++i)
+    if (std::fabs(b.y[i] - 0.5 * s.model().box_y) < 3.0) middle = i;
+  ASSERT_NE(middle, 0u);
+  stale.wall_spring_bottom[middle] = 0.3;
+  stale.wall_spring_top[middle] = -0.2;
+  const ContactList& c = run.contacts();
+  std::vector<TangentialSpring> added;
+  for (std::size_t k = 0; k < c.size() && added.size() < 40; ++k)
+    if (!(c.touching[k] & 1u)) added.push_back({c.first[k], c.second[k], 0.01 * static_cast<double>(added.size() + 1)});
+  ASSERT_EQ(added.size(), 40u);
+  for (const TangentialSpring& t : added) stale.springs.push_back(t);
+  std::sort(stale.springs.begin(), stale.springs.end(), [](const TangentialSpring& x, const TangentialSpring& y) {
+    return std::pair{x.first, x.second} < std::pair{y.first, y.second};
+  });
+  Simulation dropped = Simulation::restore(s.model(), stale, setup.has_tracer, 1);
+  const EngineState now = dropped.snapshot();
+  EXPECT_EQ(now.wall_spring_bottom[middle], 0.0);
+  EXPECT_EQ(now.wall_spring_top[middle], 0.0);
+  EXPECT_EQ(now.springs.size(), saved.springs.size()) << "the springs on pairs apart are dropped";
+  // So the state steps as the saved one does, with every kernel.
+  Simulation reference = Simulation::restore(s.model(), saved, setup.has_tracer, 1);
+  reference.run(400);
+  for (const PairKernel kernel : {PairKernel::scalar, PairKernel::avx2, PairKernel::avx512}) {
+    Simulation sim = Simulation::restore(s.model(), stale, setup.has_tracer, 1);
+    sim.set_pair_kernel(kernel);
+    sim.run(400);
+    EXPECT_EQ(sim.state_digest(), reference.state_digest()) << pair_kernel_name(kernel);
+  }
+}

@@ -135,6 +135,15 @@ TEST_F(DigestPython, ScriptAndEngineAgreeOnEveryFieldOfTheLayout) {
 
   auto ulp = [](PageArray<double>& v, std::size_t i) { v[i] = std::nextafter(v[i], INFINITY); };
   const std::size_t i = 17, last = original.state.bodies.size() - 1;
+  // A wall spring counts only on a body that touches its wall (restore drops the others).
+  const Bodies& b = original.state.bodies;
+  std::size_t at_bottom = 0, at_top = 0;
+  for (std::size_t k = 1; k < b.size(); ++k) {
+    if (at_bottom == 0 && b.radius[k] - b.y[k] > 0.0) at_bottom = k;
+    if (at_top == 0 && b.y[k] + b.radius[k] - model.box_y > 0.0) at_top = k;
+  }
+  ASSERT_NE(at_bottom, 0u) << "no grain touches the bottom wall";
+  ASSERT_NE(at_top, 0u) << "no grain touches the top wall";
   const std::vector<std::pair<std::string, std::function<void(EngineState&)>>> changes = {
       {"step", [](EngineState& s) { s.step += 1; }},
       {"x", [&](EngineState& s) { ulp(s.bodies.x, i); }},
@@ -147,8 +156,8 @@ TEST_F(DigestPython, ScriptAndEngineAgreeOnEveryFieldOfTheLayout) {
       {"fx", [&](EngineState& s) { ulp(s.bodies.fx, 0); }},
       {"fy", [&](EngineState& s) { ulp(s.bodies.fy, i); }},
       {"torque", [&](EngineState& s) { ulp(s.bodies.torque, last); }},
-      {"wall spring bottom", [&](EngineState& s) { ulp(s.wall_spring_bottom, i); }},
-      {"wall spring top", [&](EngineState& s) { ulp(s.wall_spring_top, last); }},
+      {"wall spring bottom", [&](EngineState& s) { ulp(s.wall_spring_bottom, at_bottom); }},
+      {"wall spring top", [&](EngineState& s) { ulp(s.wall_spring_top, at_top); }},
       {"a tangential spring", [](EngineState& s) { s.springs.back().xi = std::nextafter(s.springs.back().xi, INFINITY); }},
       {"a tangential spring set to -0.0 (non-zero bits: it counts)", [](EngineState& s) { s.springs.front().xi = -0.0; }},
       {"a tangential spring set to 0.0 (left out)", [](EngineState& s) { s.springs[s.springs.size() / 2].xi = 0.0; }},
