@@ -127,8 +127,11 @@ Simulation::Simulation(const Model& model, Bodies bodies, bool has_tracer, int t
 // friction) has no torque: each gather writes torque +0, and each half-kick makes omega
 // omega spin_decay + (+0) spin_gain. Where every omega and torque is +0 already, and each
 // class's factors are finite and not negative (so that +0 times them is +0), that is +0
-// again, for every body at every step. The step then neither reads nor writes them; the
-// bits are those of the full kick (Determinism.SpinFreeStepsSkipOmegaAndTorqueWithTheSameBits).
+// again, for every body at every step. The AVX-512 kick-drift then neither loads nor stores
+// them and the gather does not store the torque (the scalar kicks and a wall contact still
+// read them, and the scalar kicks write +0 over +0); the bits are those of the full step
+// (Determinism.SpinFreeStepsSkipOmegaAndTorqueWithTheSameBits). Nothing but a kick and a
+// gather writes omega or torque after construction, so the answer holds until the end.
 bool Simulation::spins_are_zero_for_good() const {
   if (model_.frictional_grains() || (model_.has_walls() && model_.wall_friction > 0.0)) return false;
   for (const KickFactors& f : kick_factors_)
@@ -905,8 +908,10 @@ void Simulation::restore_touching_flags() {
 
 // A step keeps a spring nonzero only while its contact touches: it zeroes a pair's spring
 // when the pair parts, a wall's when the body leaves it, and leaves those apart alone. A
-// saved run's springs hold to that, but a branch that moves a wall or changes a radius may
-// leave a spring on a contact that is now apart; dropped here, as the contact is gone. (A
+// saved run's springs hold to that (the touching tests here are the step's own), so a plain
+// resume drops nothing. A state restored into a model with another wall or radius, or
+// edited by hand, may carry a spring on a contact that is apart (`dragsim branch` refuses
+// such changes, so only the API can): dropped here, as the contact is gone. (A
 // pair loop that left it would use it if the pair touched again, and the vector loops,
 // which rewrite such pairs with +0 when they share a vector with a touching pair, would
 // then differ from the scalar loop.)

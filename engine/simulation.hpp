@@ -141,9 +141,11 @@ class Simulation {
   // Whether a team thread that waits at a step's vote computes its next pass's first pairs
   // meanwhile (Headstart; on by default). The bits are the same either way.
   void set_headstart(bool on) { use_headstart_ = on; }
-  // Whether the step skips the bodies' omega and torque, which stay +0 in a scene without
-  // tangential forces that starts with them +0 (spins_are_zero_for_good()). On where it
-  // applies; `on` = false makes the step read and write them all. The bits are the same.
+  // Whether the step's vector kick and gather skip the bodies' omega and torque, which stay
+  // +0 in a scene without tangential forces that starts with them +0
+  // (spins_are_zero_for_good()). On where it applies; `on` = false makes the step read and
+  // write them all, `on` = true asks again (granted only where it applies). The bits are the
+  // same.
   void set_spin_skipping(bool on);
   bool skips_spins() const { return spins_stay_zero_; }
   // Since construction: pairs computed ahead by waiting threads, and head starts put back
@@ -344,7 +346,7 @@ class Simulation {
   std::vector<ContactList::SearchPart> search_parts_;  // a team rebuild's, per thread
   std::vector<std::exception_ptr> search_failures_;
   bool use_headstart_ = true;
-  bool spins_stay_zero_ = false;  // set at construction (spins_are_zero_for_good)
+  bool spins_stay_zero_ = false;  // at construction and restore, or set_spin_skipping
   bool spins_are_zero_for_good() const;
   long list_serial_ = 0;  // counts list rebuilds, for early_pairs()
   // Per thread: the number of the last pass whose early pairs it has done; one line each.

@@ -1051,6 +1051,26 @@ TEST(Determinism, SpinsAreSkippedOnlyWhereTheyStayZero) {
     EXPECT_GT(sim.bodies().omega[7], 0.0);
     EXPECT_LT(sim.bodies().omega[7], 0.25);
   }
+  // A restored state whose omegas are +0 but one torque is not (the first half-kick reads
+  // it): refused, and stepped as the full kick steps it.
+  {
+    const Scenario s = ci_scenario({"grains.mu_s=0", "walls.mu_s=0"});
+    const SceneSetup setup = build_scene(s, "");
+    Simulation run(s.model(), setup.bodies, setup.has_tracer, 1);
+    run.run(100);
+    EngineState state = run.snapshot();
+    state.bodies.torque[7] = 1e-3;
+    Simulation asked = Simulation::restore(s.model(), state, setup.has_tracer, 1);
+    Simulation full = Simulation::restore(s.model(), state, setup.has_tracer, 1);
+    asked.set_spin_skipping(true);
+    full.set_spin_skipping(false);
+    EXPECT_FALSE(asked.skips_spins()) << "a torque given";
+    asked.run(50);
+    full.run(50);
+    EXPECT_EQ(asked.state_digest(), full.state_digest());
+    EXPECT_TRUE(Simulation::restore(s.model(), run.snapshot(), setup.has_tracer, 1).skips_spins())
+        << "a spin-free run's own state, restored";
+  }
   // A frictional run's state under a frictionless model: its torques and omegas are not 0.
   const Scenario frictional = ci_scenario({"walls.mu_s=0"});
   const SceneSetup setup = build_scene(frictional, "");
@@ -1097,11 +1117,19 @@ TEST(Determinism, RestoreDropsTheSpringsOfContactsApart) {
   ASSERT_NE(middle, 0u);
   stale.wall_spring_bottom[middle] = 0.3;
   stale.wall_spring_top[middle] = -0.2;
-  const ContactList& c = run.contacts();
+  // The pairs of the list a restore builds (at run.skin; the run's may be wider).
+  const Simulation probe = Simulation::restore(s.model(), saved, setup.has_tracer, 1);
+  const ContactList& c = probe.contacts();
   std::vector<TangentialSpring> added;
-  for (std::size_t k = 0; k < c.size() && added.size() < 40; ++k)
-    if (!(c.touching[k] & 1u)) added.push_back({c.first[k], c.second[k], 0.01 * static_cast<double>(added.size() + 1)});
+  bool beside_a_touching_pair = false;
+  for (std::size_t k = 0; k < c.size() && added.size() < 40; ++k) {
+    if (c.touching[k] & 1u) continue;
+    added.push_back({c.first[k], c.second[k], 0.01 * static_cast<double>(added.size() + 1)});
+    for (std::size_t q = k / 8 * 8; q < std::min(c.size(), k / 8 * 8 + 8); ++q)
+      beside_a_touching_pair = beside_a_touching_pair || (c.touching[q] & 1u);
+  }
   ASSERT_EQ(added.size(), 40u);
+  ASSERT_TRUE(beside_a_touching_pair) << "no stale spring shares a vector of eight with a touching pair";
   for (const TangentialSpring& t : added) stale.springs.push_back(t);
   std::sort(stale.springs.begin(), stale.springs.end(), [](const TangentialSpring& x, const TangentialSpring& y) {
     return std::pair{x.first, x.second} < std::pair{y.first, y.second};

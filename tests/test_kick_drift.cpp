@@ -202,10 +202,11 @@ TEST(KickDrift, WithoutSpinsTheVectorLoopLeavesOmegaAndTorqueAlone) {
     const KickDriftArgs sa = args_for(scalar, factors, true, plate_dv);
     KickDriftArgs va = args_for(vector, factors, true, plate_dv);
     va.spins = false;
+    // With the pending kick first for the plate, without it otherwise.
     const double want = plate_dv > 0.0 ? scalar_kick_drift<true, true>(scalar, factors, sa, 0, 56, 1)
-                                       : scalar_kick_drift<false, true>(scalar, factors, sa, 0, 56, 1);
+                                       : scalar_kick_drift<false, false>(scalar, factors, sa, 0, 56, 1);
     const double got = plate_dv > 0.0 ? kick_drift_avx512<true, true>(va, 0, 56, 1)
-                                      : kick_drift_avx512<false, true>(va, 0, 56, 1);
+                                      : kick_drift_avx512<false, false>(va, 0, 56, 1);
     EXPECT_EQ(std::memcmp(&want, &got, 8), 0) << "largest v^2: " << want << " against " << got;
     scalar.x.resize(56), scalar.y.resize(56), scalar.vx.resize(56), scalar.vy.resize(56);
     for (auto* v : {&vector.x, &vector.y, &vector.vx, &vector.vy}) v->resize(56);
