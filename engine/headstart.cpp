@@ -12,15 +12,15 @@
 
 namespace dragsim {
 
-// Calls f(pair array, its saved copy in h) for each pair array that a head start changes:
-// springs, forces (f_t only with friction: without it there is no pair_ft_) and flags.
+// Calls f(pair array, its saved copy in h, its values per pair) for each pair array that a
+// head start changes: springs, forces (x and y side by side; f_t only with friction:
+// without it there is no pair_ft_) and flags.
 template <class F>
 void Simulation::for_each_saved(Headstart& h, F f) {
-  f(contacts_.tangential_spring.data(), h.spring);
-  f(pair_fx_.data(), h.fx);
-  f(pair_fy_.data(), h.fy);
-  if (model_.frictional_grains()) f(pair_ft_.data(), h.ft);
-  f(contacts_.touching.data(), h.touching);
+  f(contacts_.tangential_spring.data(), h.spring, 1);
+  f(pair_fxy_.data(), h.fxy, 2);
+  if (model_.frictional_grains()) f(pair_ft_.data(), h.ft, 1);
+  f(contacts_.touching.data(), h.touching, 1);
 }
 
 void Simulation::prepare_headstart(Headstart& h, std::uint64_t pass) {
@@ -52,7 +52,7 @@ void Simulation::reserve_headstarts() {
     if (static_cast<long>(h.spring.size()) >= std::min(n, kHeadstartMostPairs)) continue;
     // Rebuilds may add pairs; at most kHeadstartMostPairs (a longer wait is rare).
     const auto room = static_cast<std::size_t>(std::min(n + n / 4 + kHeadstartPairs, kHeadstartMostPairs));
-    for_each_saved(h, [room](const auto*, auto& saved) { saved.resize(room); });
+    for_each_saved(h, [room](const auto*, auto& saved, std::size_t width) { saved.resize(room * width); });
   }
 }
 
@@ -62,7 +62,9 @@ bool Simulation::headstart_some(Headstart& h) {
   const long to = std::min({h.end, from + kHeadstartPairs, from + room});
   if (to <= from) return false;
   const auto at = static_cast<std::ptrdiff_t>(from - h.from);
-  for_each_saved(h, [&](const auto* pairs, auto& saved) { std::copy(pairs + from, pairs + to, saved.begin() + at); });
+  for_each_saved(h, [&](const auto* pairs, auto& saved, std::ptrdiff_t width) {
+    std::copy(pairs + from * width, pairs + to * width, saved.begin() + at * width);
+  });
   const bool friction = model_.frictional_grains();
   for_each_gap(*h.early, h.run, from, to, [&](long a, long b) {
     if (friction) pair_forces<true>(a, b);
@@ -76,7 +78,9 @@ bool Simulation::headstart_some(Headstart& h) {
 void Simulation::undo_headstart(Headstart& h) {
   if (h.pass != 0 && h.until > h.from) {
     const auto n = static_cast<std::ptrdiff_t>(h.until - h.from);
-    for_each_saved(h, [&](auto* pairs, const auto& saved) { std::copy(saved.begin(), saved.begin() + n, pairs + h.from); });
+    for_each_saved(h, [&](auto* pairs, const auto& saved, std::ptrdiff_t width) {
+      std::copy(saved.begin(), saved.begin() + n * width, pairs + h.from * width);
+    });
     ++h.undone;
   }
   h.pass = 0;

@@ -126,8 +126,7 @@ void Simulation::after_list_rebuild() {
   built_at_step_ = step_now_;
   for (DriftBound& d : drift_bounds_) d.distance = 0.0;  // every body is at its reference
   const std::size_t pairs = contacts_.size();
-  pair_fx_.assign(pairs, 0.0);
-  pair_fy_.assign(pairs, 0.0);
+  pair_fxy_.assign(2 * pairs, 0.0);
   if (model_.frictional_grains()) pair_ft_.assign(pairs, 0.0);
 }
 

@@ -28,8 +28,8 @@ void pair_forces_scalar(const PairForceArgs& a, long begin, long end) {
       if (was) {
         a.touching[k] = static_cast<std::uint8_t>((was & 1u) << 1);
         if (was & 1u) {
-          a.fx[k] = 0.0;
-          a.fy[k] = 0.0;
+          a.fxy[2 * k] = 0.0;
+          a.fxy[2 * k + 1] = 0.0;
           if (Friction) {
             a.ft[k] = 0.0;
             a.spring[k] = 0.0;
@@ -63,8 +63,8 @@ void pair_forces_scalar(const PairForceArgs& a, long begin, long end) {
       fx += ft * tx;
       fy += ft * ty;
     }
-    a.fx[k] = fx;
-    a.fy[k] = fy;
+    a.fxy[2 * k] = fx;
+    a.fxy[2 * k + 1] = fy;
   }
 }
 

@@ -16,7 +16,9 @@ struct PairForceArgs {
   const std::uint32_t *first, *second;              // canonical pairs
   double* spring;                                   // tangential spring xi per pair
   std::uint8_t* touching;                           // bit 0 touching, bit 1 changed
-  double *fx, *fy, *ft;                             // per-pair force on `first`; f_t along t
+  // Per-pair force on `first`: x and y side by side (fxy[2k], fxy[2k + 1]), so that the
+  // gather reads both from one line; f_t along t.
+  double *fxy, *ft;
   double kn, eta_n, kt, eta_t, mu, dt, lx, ly;
   bool periodic_y, clip;
   long bodies;  // loads stay below this body (a vector loop may load eight in a row, and prefetch)
@@ -30,7 +32,7 @@ struct PairForceArgs {
 constexpr long kPrefetchPairsFrom = 131072;
 
 // Pairs [begin, end). Friction = false never reads or writes spring and ft.
-// Invariant both rely on: a pair that is apart holds +0 in spring, fx, fy and ft (set when it
+// Invariant both rely on: a pair that is apart holds +0 in spring, fxy and ft (set when it
 // parts, and at every list rebuild). The scalar loop leaves such pairs alone; the vector
 // loops rewrite them with +0 when they share a vector with a touching pair.
 template <bool Friction> void pair_forces_scalar(const PairForceArgs& a, long begin, long end);

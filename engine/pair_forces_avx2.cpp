@@ -98,8 +98,12 @@ void pair_forces_avx2(const PairForceArgs& a, long begin, long end) {
       fx = _mm256_add_pd(fx, _mm256_mul_pd(ft, tx));
       fy = _mm256_add_pd(fy, _mm256_mul_pd(ft, ty));
     }
-    _mm256_storeu_pd(a.fx + k, _mm256_and_pd(fx, touch));
-    _mm256_storeu_pd(a.fy + k, _mm256_and_pd(fy, touch));
+    {  // x and y side by side: (x0 y0 x2 y2) and (x1 y1 x3 y3), then their halves
+      const __m256d x = _mm256_and_pd(fx, touch), y = _mm256_and_pd(fy, touch);
+      const __m256d lo = _mm256_unpacklo_pd(x, y), hi = _mm256_unpackhi_pd(x, y);
+      _mm256_storeu_pd(a.fxy + 2 * k, _mm256_permute2f128_pd(lo, hi, 0x20));
+      _mm256_storeu_pd(a.fxy + 2 * k + 4, _mm256_permute2f128_pd(lo, hi, 0x31));
+    }
     update_flags(a.touching + k, now);
   }
   pair_forces_scalar<Friction>(a, k, end);

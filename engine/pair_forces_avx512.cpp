@@ -87,8 +87,8 @@ void pair_forces_avx512(const PairForceArgs& a, long begin, long end) {
       __builtin_prefetch(a.first + far);
       __builtin_prefetch(a.second + far);
       __builtin_prefetch(a.touching + far, 1);
-      __builtin_prefetch(a.fx + far, 1);
-      __builtin_prefetch(a.fy + far, 1);
+      __builtin_prefetch(a.fxy + 2 * far, 1);
+      __builtin_prefetch(a.fxy + 2 * far + 8, 1);
       if (Friction) {
         __builtin_prefetch(a.spring + far, 1);
         __builtin_prefetch(a.ft + far, 1);
@@ -149,8 +149,12 @@ void pair_forces_avx512(const PairForceArgs& a, long begin, long end) {
       fx = _mm512_add_pd(fx, _mm512_mul_pd(ft, tx));
       fy = _mm512_add_pd(fy, _mm512_mul_pd(ft, ty));
     }
-    _mm512_storeu_pd(a.fx + k, _mm512_maskz_mov_pd(touch, fx));
-    _mm512_storeu_pd(a.fy + k, _mm512_maskz_mov_pd(touch, fy));
+    {  // x and y side by side: lanes 0-3 of each, then lanes 4-7 (index 8 + q is y's lane q)
+      const __m512d x = _mm512_maskz_mov_pd(touch, fx), y = _mm512_maskz_mov_pd(touch, fy);
+      const __m512i low = _mm512_set_epi64(11, 3, 10, 2, 9, 1, 8, 0), high = _mm512_set_epi64(15, 7, 14, 6, 13, 5, 12, 4);
+      _mm512_storeu_pd(a.fxy + 2 * k, _mm512_permutex2var_pd(x, low, y));
+      _mm512_storeu_pd(a.fxy + 2 * k + 8, _mm512_permutex2var_pd(x, high, y));
+    }
     update_flags(a.touching + k, touch);
   }
   // Four to seven pairs left: the AVX2 loop takes four of them, the scalar loop the rest

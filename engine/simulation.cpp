@@ -21,6 +21,9 @@
 #include <string>
 
 #include <omp.h>
+#if defined(__SSE2__)
+#include <emmintrin.h>
+#endif
 
 namespace dragsim {
 
@@ -249,7 +252,7 @@ void Simulation::pair_forces(long begin, long end) {
   const Bodies& b = bodies_;
   PairForceArgs a{b.x.data(), b.y.data(), b.vx.data(), b.vy.data(), b.omega.data(), b.radius.data(),
                   contacts_.first.data(), contacts_.second.data(), contacts_.tangential_spring.data(),
-                  contacts_.touching.data(), pair_fx_.data(), pair_fy_.data(), pair_ft_.data(),
+                  contacts_.touching.data(), pair_fxy_.data(), pair_ft_.data(),
                   model_.normal_stiffness, model_.normal_damping, model_.tangential_stiffness,
                   model_.tangential_damping, model_.grain_friction, model_.dt, model_.box_x, model_.box_y,
                   model_.y_boundary == YBoundary::periodic, model_.clip_normal_force,
@@ -476,8 +479,7 @@ template <bool Friction, bool Walls, bool Spins>
   const std::uint32_t* incident = contacts_.incident.data();
   const double ly = model_.box_y;
   // Plain pointers, loaded once: through the vectors, the loop reloaded them from memory.
-  const double* pair_fx = pair_fx_.data();
-  const double* pair_fy = pair_fy_.data();
+  const double* pair_fxy = pair_fxy_.data();
   const double* pair_ft = pair_ft_.data();
   const double* radius = b.radius.data();
   double* force_x = b.fx.data();
@@ -487,14 +489,28 @@ template <bool Friction, bool Walls, bool Spins>
   double block_wall = 0.0;
   for (long i = begin; i < end; ++i) {
     double fx = 0.0, fy = 0.0, ft_sum = 0.0;
+#if defined(__SSE2__)
+    // x and y in the two lanes of one SSE2 register: each lane's product and sum are the
+    // scalar ones below, and one load and one multiply serve both (GCC does not pair them).
+    __m128d f = _mm_setzero_pd();
     for (std::uint32_t e = offsets[i]; e < offsets[i + 1]; ++e) {
       const std::uint32_t k = incident[e] >> 1;
       // The pair's second body feels -f (Newton's third law); x + (-f) is exactly x - f.
-      const double sign = kSign[incident[e] & 1u];
-      fx += sign * pair_fx[k];
-      fy += sign * pair_fy[k];
+      const __m128d sign = _mm_load1_pd(&kSign[incident[e] & 1u]);
+      f = _mm_add_pd(f, _mm_mul_pd(sign, _mm_loadu_pd(pair_fxy + 2 * k)));
       if (friction) ft_sum += pair_ft[k];  // both bodies feel torque -R f_t
     }
+    fx = _mm_cvtsd_f64(f);
+    fy = _mm_cvtsd_f64(_mm_unpackhi_pd(f, f));
+#else
+    for (std::uint32_t e = offsets[i]; e < offsets[i + 1]; ++e) {
+      const std::uint32_t k = incident[e] >> 1;
+      const double sign = kSign[incident[e] & 1u];
+      fx += sign * pair_fxy[2 * k];
+      fy += sign * pair_fxy[2 * k + 1];
+      if (friction) ft_sum += pair_ft[k];
+    }
+#endif
     double torque = friction ? -radius[i] * ft_sum : 0.0;
     if (walls) {
       const double r = radius[i];
@@ -987,7 +1003,7 @@ void Simulation::force_chain(std::vector<ChainContact>& out) const {
     const double nx = r > 0.0 ? dx / r : 1.0, ny = r > 0.0 ? dy / r : 0.0;
     const double ft = friction ? pair_ft_[k] : 0.0;
     // f = fn n + ft t with t = (-ny, nx), so fn = f . n exactly up to rounding.
-    out.push_back({i, j, pair_fx_[k] * nx + pair_fy_[k] * ny, ft});
+    out.push_back({i, j, pair_fxy_[2 * k] * nx + pair_fxy_[2 * k + 1] * ny, ft});
   }
 }
 
@@ -1005,8 +1021,8 @@ void Simulation::wall_contacts(std::vector<WallContact>& out) const {
     for (std::uint32_t e = offsets[i]; e < offsets[i + 1]; ++e) {
       const std::uint32_t k = incident[e] >> 1;
       const double sign = kSign[incident[e] & 1u];
-      fx += sign * pair_fx_[k];
-      fy += sign * pair_fy_[k];
+      fx += sign * pair_fxy_[2 * k];
+      fy += sign * pair_fxy_[2 * k + 1];
     }
     double ex = 0.0, ey = 0.0;
     for (const ExternalForce& f : external_)
@@ -1169,7 +1185,7 @@ std::size_t Simulation::memory_bytes() const {
                         b.inv_mass, b.inertia) +
          capacity_bytes(c.first, c.second, c.tangential_spring, c.touching, c.offsets, c.incident, c.reference_x(),
                         c.reference_y(), c.reference_image_x(), c.reference_image_y()) +
-         capacity_bytes(pair_fx_, pair_fy_, pair_ft_, wall_spring_bottom_, wall_spring_top_, block_wall_fx_, block_plate_fx_,
+         capacity_bytes(pair_fxy_, pair_ft_, wall_spring_bottom_, wall_spring_top_, block_wall_fx_, block_plate_fx_,
                         block_px_, block_py_,
                         wall_touching_, kick_class_, kick_factors_, block_first_pair_) +
          headstart_bytes();
@@ -1177,7 +1193,7 @@ std::size_t Simulation::memory_bytes() const {
 
 std::size_t Simulation::headstart_bytes() const {
   std::size_t bytes = 0;
-  for (const Headstart& h : headstarts_) bytes += capacity_bytes(h.spring, h.fx, h.fy, h.ft, h.touching);
+  for (const Headstart& h : headstarts_) bytes += capacity_bytes(h.spring, h.fxy, h.ft, h.touching);
   return bytes;
 }
 

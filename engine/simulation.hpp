@@ -334,7 +334,7 @@ class Simulation {
     std::size_t run = 0;                                        // the first not below `until`
     // [from, until) as they were, for undo_headstart: sized outside the team
     // (reserve_headstarts), so that no step allocates; a head start stops where they end.
-    std::vector<double> spring, fx, fy, ft;
+    std::vector<double> spring, fxy, ft;
     std::vector<std::uint8_t> touching;
     long pairs = 0, undone = 0;  // counts for headstart_counts()
   };
@@ -368,8 +368,10 @@ class Simulation {
   // for it missed the cache at every probe: 1.5% of a step.
   std::vector<long> block_first_pair_;
   long step_now_ = 0, built_at_step_ = 0;  // the step of the rebuild under way, and of the last one
-  // Per-pair force buffer (canonical pair order), gathered per body in a fixed order.
-  PageArray<double> pair_fx_, pair_fy_, pair_ft_;
+  // Per-pair force buffers (canonical pair order), gathered per body in a fixed order: x and
+  // y side by side (pair k at 2k and 2k + 1), so that the gather loads both at once (at 15k
+  // 5% off a step, at 971k 8%), and f_t.
+  PageArray<double> pair_fxy_, pair_ft_;
   // Per-body wall springs.
   PageArray<double> wall_spring_bottom_, wall_spring_top_;
   // Per block of 64 bodies (whole blocks per thread and per chunk of a force pass): x-forces
