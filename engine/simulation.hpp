@@ -369,8 +369,8 @@ class Simulation {
   std::vector<long> block_first_pair_;
   long step_now_ = 0, built_at_step_ = 0;  // the step of the rebuild under way, and of the last one
   // Per-pair force buffers (canonical pair order), gathered per body in a fixed order: x and
-  // y side by side (pair k at 2k and 2k + 1), so that the gather loads both at once (at 15k
-  // 5% off a step, at 971k 8%), and f_t.
+  // y side by side (pair k at 2k and 2k + 1), so that the gather loads both at once (one
+  // thread, in one process: 8% off a step at 15k, 4% at 971k), and f_t.
   PageArray<double> pair_fxy_, pair_ft_;
   // Per-body wall springs.
   PageArray<double> wall_spring_bottom_, wall_spring_top_;
