@@ -88,7 +88,7 @@ void pair_forces_avx512(const PairForceArgs& a, long begin, long end) {
       __builtin_prefetch(a.second + far);
       __builtin_prefetch(a.touching + far, 1);
       __builtin_prefetch(a.fxy + 2 * far, 1);
-      __builtin_prefetch(a.fxy + 2 * far + 8, 1);
+      if (far + 4 < end) __builtin_prefetch(a.fxy + 2 * far + 8, 1);  // its second line, in the array
       if (Friction) {
         __builtin_prefetch(a.spring + far, 1);
         __builtin_prefetch(a.ft + far, 1);
