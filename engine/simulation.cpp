@@ -320,6 +320,40 @@ inline WallForce wall_contact(double overlap, double normal_velocity, double sli
 
 constexpr double kSign[2] = {1.0, -1.0};
 
+// Body i's pair forces summed by ascending partner id (its incidence order), with f_t's sum
+// when Friction: the gather's sums, which wall_contacts takes again to tell the walls' part.
+struct PairSum {
+  double fx = 0.0, fy = 0.0, ft = 0.0;
+};
+template <bool Friction>
+[[gnu::always_inline]] inline PairSum sum_pair_forces(const std::uint32_t* offsets, const std::uint32_t* incident,
+                                                      const double* pair_fxy, const double* pair_ft, long i) {
+  PairSum s;
+#if defined(__SSE2__)
+  // x and y in the two lanes of one SSE2 register: each lane's product and sum are the
+  // scalar ones below, and one load and one multiply serve both (GCC does not pair them).
+  __m128d f = _mm_setzero_pd();
+  for (std::uint32_t e = offsets[i]; e < offsets[i + 1]; ++e) {
+    const std::uint32_t k = incident[e] >> 1;
+    // The pair's second body feels -f (Newton's third law); x + (-f) is exactly x - f.
+    const __m128d sign = _mm_load1_pd(&kSign[incident[e] & 1u]);
+    f = _mm_add_pd(f, _mm_mul_pd(sign, _mm_loadu_pd(pair_fxy + 2 * k)));
+    if (Friction) s.ft += pair_ft[k];  // both bodies feel torque -R f_t
+  }
+  s.fx = _mm_cvtsd_f64(f);
+  s.fy = _mm_cvtsd_f64(_mm_unpackhi_pd(f, f));
+#else
+  for (std::uint32_t e = offsets[i]; e < offsets[i + 1]; ++e) {
+    const std::uint32_t k = incident[e] >> 1;
+    const double sign = kSign[incident[e] & 1u];
+    s.fx += sign * pair_fxy[2 * k];
+    s.fy += sign * pair_fxy[2 * k + 1];
+    if (Friction) s.ft += pair_ft[k];
+  }
+#endif
+  return s;
+}
+
 }  // namespace
 
 // One force evaluation over the calling thread's share, and what follows it for each body
@@ -488,30 +522,9 @@ template <bool Friction, bool Walls, bool Spins>
 
   double block_wall = 0.0;
   for (long i = begin; i < end; ++i) {
-    double fx = 0.0, fy = 0.0, ft_sum = 0.0;
-#if defined(__SSE2__)
-    // x and y in the two lanes of one SSE2 register: each lane's product and sum are the
-    // scalar ones below, and one load and one multiply serve both (GCC does not pair them).
-    __m128d f = _mm_setzero_pd();
-    for (std::uint32_t e = offsets[i]; e < offsets[i + 1]; ++e) {
-      const std::uint32_t k = incident[e] >> 1;
-      // The pair's second body feels -f (Newton's third law); x + (-f) is exactly x - f.
-      const __m128d sign = _mm_load1_pd(&kSign[incident[e] & 1u]);
-      f = _mm_add_pd(f, _mm_mul_pd(sign, _mm_loadu_pd(pair_fxy + 2 * k)));
-      if (friction) ft_sum += pair_ft[k];  // both bodies feel torque -R f_t
-    }
-    fx = _mm_cvtsd_f64(f);
-    fy = _mm_cvtsd_f64(_mm_unpackhi_pd(f, f));
-#else
-    for (std::uint32_t e = offsets[i]; e < offsets[i + 1]; ++e) {
-      const std::uint32_t k = incident[e] >> 1;
-      const double sign = kSign[incident[e] & 1u];
-      fx += sign * pair_fxy[2 * k];
-      fy += sign * pair_fxy[2 * k + 1];
-      if (friction) ft_sum += pair_ft[k];
-    }
-#endif
-    double torque = friction ? -radius[i] * ft_sum : 0.0;
+    const PairSum pairs = sum_pair_forces<Friction>(offsets, incident, pair_fxy, pair_ft, i);
+    double fx = pairs.fx, fy = pairs.fy;
+    double torque = friction ? -radius[i] * pairs.ft : 0.0;
     if (walls) {
       const double r = radius[i];
       double wall_fx = 0.0;
@@ -1017,13 +1030,8 @@ void Simulation::wall_contacts(std::vector<WallContact>& out) const {
   for (std::uint32_t i = 0; i < wall_touching_.size(); ++i) {
     const std::uint8_t touching = wall_touching_[i] & 3u;
     if (touching == 0) continue;
-    double fx = 0.0, fy = 0.0;  // the gather's pair sum, in its order
-    for (std::uint32_t e = offsets[i]; e < offsets[i + 1]; ++e) {
-      const std::uint32_t k = incident[e] >> 1;
-      const double sign = kSign[incident[e] & 1u];
-      fx += sign * pair_fxy_[2 * k];
-      fy += sign * pair_fxy_[2 * k + 1];
-    }
+    const PairSum pairs = sum_pair_forces<false>(offsets, incident, pair_fxy_.data(), nullptr, i);
+    const double fx = pairs.fx, fy = pairs.fy;  // the gather's pair sum
     double ex = 0.0, ey = 0.0;
     for (const ExternalForce& f : external_)
       if (f.body == i) {
