@@ -26,6 +26,7 @@ struct KickDriftArgs {
   // false where omega and torque stay +0 (Simulation::spins_are_zero_for_good): the loop
   // then neither loads nor stores them, and the kick's +0 * factors + +0 * factors is +0.
   bool spins = true;
+  long bodies = 0;  // the length of kick_class: its prefetch stays below it (0: none)
 };
 
 // The vector loop looks the factors up in registers: scenes with more distinct bodies (a

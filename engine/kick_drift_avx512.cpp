@@ -49,6 +49,11 @@ inline __m512d wrap8(__m512d p, std::int32_t* image, __m512d box) {
 
 }  // namespace
 
+// Of the kick's arrays only the classes are not in cache from the chunk's pair loop and
+// gather, and at 10^6 grains each chunk's kick began its stream from DRAM anew: asked for
+// this far ahead (into the next chunk at a chunk's end), a 971k step took about 2% less
+// (tests/bench/profile.md). A prefetch never changes a value.
+constexpr long kClassAhead = 256;
 template <bool PlateFriction, bool FinishPendingKick>
 double kick_drift_avx512(const KickDriftArgs& a, long begin, long end, long first_grain) {
   // One register per factor, indexed by class: a permute instead of a load per body.
@@ -65,6 +70,7 @@ double kick_drift_avx512(const KickDriftArgs& a, long begin, long end, long firs
   if ((end - begin) % 8 != 0) throw std::invalid_argument("kick_drift_avx512: a range of whole groups of eight bodies");
   __m512d fastest8 = _mm512_setzero_pd();
   for (long i = begin; i < end; i += 8) {
+    if (i + kClassAhead < a.bodies) __builtin_prefetch(a.kick_class + i + kClassAhead);
     const __m512i kind = _mm512_cvtepu32_epi64(_mm256_loadu_si256(reinterpret_cast<const __m256i*>(a.kick_class + i)));
     const Factors f{_mm512_permutexvar_pd(kind, inv_mass_of), _mm512_permutexvar_pd(kind, spin_decay_of),
                     _mm512_permutexvar_pd(kind, spin_gain_of)};

@@ -19,6 +19,10 @@ struct PairForceArgs {
   // Per-pair force on `first`: x and y side by side (fxy[2k], fxy[2k + 1]), so that the
   // gather reads both from one line; f_t along t.
   double *fxy, *ft;
+  // The gather's incidence list (ContactList::incident), only asked for ahead: pair k's two
+  // entries lie near 2k, so the pair loop brings in the lines its chunk's gather will read.
+  const std::uint32_t* incident;
+  long entries;  // its length
   double kn, eta_n, kt, eta_t, mu, dt, lx, ly;
   bool periodic_y, clip;
   long bodies;  // loads stay below this body (a vector loop may load eight in a row, and prefetch)

@@ -252,7 +252,8 @@ void Simulation::pair_forces(long begin, long end) {
   const Bodies& b = bodies_;
   PairForceArgs a{b.x.data(), b.y.data(), b.vx.data(), b.vy.data(), b.omega.data(), b.radius.data(),
                   contacts_.first.data(), contacts_.second.data(), contacts_.tangential_spring.data(),
-                  contacts_.touching.data(), pair_fxy_.data(), pair_ft_.data(),
+                  contacts_.touching.data(), pair_fxy_.data(), pair_ft_.data(), contacts_.incident.data(),
+                  static_cast<long>(contacts_.incident.size()),
                   model_.normal_stiffness, model_.normal_damping, model_.tangential_stiffness,
                   model_.tangential_damping, model_.grain_friction, model_.dt, model_.box_x, model_.box_y,
                   model_.y_boundary == YBoundary::periodic, model_.clip_normal_force,
@@ -656,7 +657,7 @@ double Simulation::kick_drift(long begin, long end) {
     const KickDriftArgs args{b.x.data(), b.y.data(), b.vx.data(), b.vy.data(), b.omega.data(),
                              b.fx.data(), b.fy.data(), b.torque.data(), b.image_x.data(), b.image_y.data(),
                              kind, factors, static_cast<int>(kick_factors_.size()), h, dt, lx, ly, plate_dv, periodic_y,
-                             !spins_stay_zero_};
+                             !spins_stay_zero_, static_cast<long>(b.size())};
     fastest = kick_drift_avx512<PlateFriction, FinishPendingKick>(args, begin, vector_end, first_grain);
     i = vector_end;
   }

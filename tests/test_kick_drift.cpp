@@ -72,7 +72,7 @@ double scalar_kick_drift(Arrays& b, const std::vector<KickFactors>& factors, con
 KickDriftArgs args_for(Arrays& b, const std::vector<KickFactors>& factors, bool periodic_y, double plate_dv) {
   return {b.x.data(), b.y.data(), b.vx.data(), b.vy.data(), b.omega.data(), b.fx.data(), b.fy.data(), b.torque.data(),
           b.image_x.data(), b.image_y.data(), b.kind.data(), factors.data(), static_cast<int>(factors.size()),
-          0.01, 0.02, 10.0, 8.0, plate_dv, periodic_y};
+          0.01, 0.02, 10.0, 8.0, plate_dv, periodic_y, true, static_cast<long>(b.kind.size())};
 }
 
 bool same_bits(const std::vector<double>& a, const std::vector<double>& b) {
