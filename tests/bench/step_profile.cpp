@@ -48,6 +48,9 @@ int main(int argc, char** argv) {
   for (std::size_t t = 0; t + 1 < sim.thread_share_cuts().size(); ++t)
     std::printf(" %ld", sim.thread_share_cuts()[t + 1] - sim.thread_share_cuts()[t]);
   std::printf("\n");
+  const Simulation::HeadstartCounts h = sim.headstart_counts();
+  std::printf("head start: %.1f pairs per step ahead (%ld passes undone by a rebuild)\n",
+              static_cast<double>(h.pairs) / static_cast<double>(steps + 100), h.undone);
   {
     const auto& c = sim.contacts();
     std::vector<long> gap;
