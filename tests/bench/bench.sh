@@ -156,13 +156,14 @@ out="$here/results/$(date -u +%Y-%m-%dT%H%MZ).md"
   run walls_frictionless walls_full.toml --threads 1 --set grains.mu_s=0
   run walls_mu_1e-3 walls_full.toml --threads 1 --set grains.mu_s=0 --set plate.mu=1e-3
   run small_box_for_memory walls_full.toml --threads 1 --set box.lx=105
-  # Marginal memory between a 105 x 105 and a 420 x 105 box (the 210 x 105 packing tiled
-  # twice), both read from packing files (no packing's freed buffers in the heap): RSS moves
-  # by +-0.3 MB from run to run, so a large N2 - N1 keeps that under 15 B per particle.
+  # Marginal memory between a 105 x 105 and an 840 x 105 box (the 210 x 105 packing tiled
+  # four times), both read from packing files (no packing's freed buffers in the heap): RSS
+  # moves by +-0.3 MB from run to run, which over the 420 x 105 box's 22698 more bodies read
+  # 260.6 and 275.0 B per particle on the same build (profile.md); 53k more keep it to +-6 B.
   "$bin" export "$work/walls_full_T1" --step 0 --out "$work/walls_210.data" >/dev/null
-  /usr/bin/python3 "$here/tile_data.py" "$work/walls_210.data" "$work/walls_420.data" 2
+  /usr/bin/python3 "$here/tile_data.py" "$work/walls_210.data" "$work/walls_840.data" 4
   "$bin" export "$work/small_box_for_memory" --step 0 --out "$work/walls_105.data" >/dev/null
-  run memory_420x105 walls_full.toml --threads 1 --set box.lx=420 --initial "$work/walls_420.data"
+  run memory_840x105 walls_full.toml --threads 1 --set box.lx=840 --initial "$work/walls_840.data"
   run memory_105x105 walls_full.toml --threads 1 --set box.lx=105 --initial "$work/walls_105.data"
   echo
   echo "Pair loop: $(field "$work/periodic_lammps_T1" "['pair_kernel']") (chosen at run time)."
@@ -230,7 +231,7 @@ if sizes:
     big = max(by_n)
     marginal_big = (min(r for _, r in by_n[big]) - min(r for _, r in by_n[small])) / (big - small)
     print(f"\n  marginal RSS between {small} and {big} grains (events off): {marginal_big:.0f} B per particle")
-big = json.load(open(f"{work}/memory_420x105/summary.json")); small = json.load(open(f"{work}/memory_105x105/summary.json"))
+big = json.load(open(f"{work}/memory_840x105/summary.json")); small = json.load(open(f"{work}/memory_105x105/summary.json"))
 marginal = (big["memory"]["rss_bytes"] - small["memory"]["rss_bytes"]) / (big["particles"] - small["particles"])
 engine = (big["memory"]["engine_bytes"] - small["memory"]["engine_bytes"]) / (big["particles"] - small["particles"])
 print(f"- speed against LAMMPS, one thread, same scene and packing: **{lammps / t1:.2f}x** ({lammps:.1f} / {t1:.1f} ns per particle-step)")
@@ -239,7 +240,7 @@ print(f"- two threads against one: {t1 / t2:.2f}x (fastest runs); {statistics.me
 print(f"- events and checkpoints at default intervals cost {100 * (statistics.median(outputs) - 1):+.1f}% against none, median of "
       f"{len(outputs)} alternated pairs (all: {', '.join(f'{100 * (r - 1):+.1f}%' for r in outputs)}); fastest runs: {100 * (t1 - quiet) / quiet:+.1f}%")
 print(f"- frictionless against frictional: {fr / t1:.2f} of the cost")
-print(f"- marginal memory: {marginal:.0f} B per particle, (RSS(N2) - RSS(N1)) / (N2 - N1) between the 420 x 105 and 105 x 105 walls scenes ({big['particles']} and {small['particles']} bodies), read from packing files")
+print(f"- marginal memory: {marginal:.0f} B per particle, (RSS(N2) - RSS(N1)) / (N2 - N1) between the 840 x 105 and 105 x 105 walls scenes ({big['particles']} and {small['particles']} bodies), read from packing files")
 print(f"  (RSS moves with the allocator; the engine's own arrays hold {engine:.0f} B per particle, by capacity)")
 PY
   read -r steal_end total_end <<<"$(steal_ticks)"
