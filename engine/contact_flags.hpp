@@ -6,9 +6,12 @@
 #include <cstring>
 
 namespace dragsim {
+// Internal linkage, as when these lived in simulation.cpp: each file that includes this has
+// its own copy, so one built for another instruction set is never linked into scalar code.
+namespace {
 
 // Bit 1 of a pair's flag, bits 2-3 of a body's wall flag ("it changed"), in eight bytes.
-inline constexpr std::uint64_t kPairChanged = 0x0202020202020202ULL, kWallChanged = 0x0c0c0c0c0c0c0c0cULL;
+constexpr std::uint64_t kPairChanged = 0x0202020202020202ULL, kWallChanged = 0x0c0c0c0c0c0c0c0cULL;
 inline bool any_flag_set(const std::uint8_t* p, std::uint64_t mask) {
   std::uint64_t word;
   std::memcpy(&word, p, sizeof word);
@@ -26,4 +29,5 @@ void for_each_flagged(const std::uint8_t* flags, long begin, long end, std::uint
   }
 }
 
+}  // namespace
 }  // namespace dragsim

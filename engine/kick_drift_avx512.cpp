@@ -51,8 +51,10 @@ inline __m512d wrap8(__m512d p, std::int32_t* image, __m512d box) {
 
 // Of the kick's arrays only the classes are not in cache from the chunk's pair loop and
 // gather, and at 10^6 grains each chunk's kick began its stream from DRAM anew: asked for
-// this far ahead (into the next chunk at a chunk's end), a 971k step took about 2% less
-// (tests/bench/profile.md). A prefetch never changes a value.
+// this far ahead (into the next chunk at a chunk's end), a 971k step took about 2% less, and
+// 15k the same (tests/bench/profile.md), so it is done at every size. One line holds 16
+// classes: every line is asked for twice, which cost nothing measurable. A prefetch never
+// changes a value.
 constexpr long kClassAhead = 256;
 template <bool PlateFriction, bool FinishPendingKick>
 double kick_drift_avx512(const KickDriftArgs& a, long begin, long end, long first_grain) {

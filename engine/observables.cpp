@@ -1,5 +1,6 @@
-// What a Simulation reports without stepping: contact changes and contacts, force chains
-// and wall forces, and the observables, each a reduction in a fixed order.
+// What a Simulation reports: contact changes and contacts, force chains and wall forces,
+// the observables (each a reduction in a fixed order), the samples that the step records
+// (record_sample, tracer_part) and its memory.
 #include <cmath>
 #include <limits>
 #include <stdexcept>

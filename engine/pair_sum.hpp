@@ -10,9 +10,13 @@
 #endif
 
 namespace dragsim {
+// Internal linkage, as when these lived in simulation.cpp: each file that includes this has
+// its own copy (so kPairSign stays a lea in the gather's loop, not a load through the GOT),
+// and one built for another instruction set is never linked into scalar code.
+namespace {
 
 // x + (-1 f) is exactly x - f: the pair's second body feels -f (Newton's third law).
-constexpr double kPairSign[2] = {1.0, -1.0};  // internal linkage: a lea, not a GOT load, in the loop
+constexpr double kPairSign[2] = {1.0, -1.0};
 
 // Body i's pair forces summed by ascending partner id (its incidence order), with f_t's sum
 // when Friction: the gather's sums, which wall_contacts takes again to tell the walls' part.
@@ -48,4 +52,5 @@ template <bool Friction>
   return s;
 }
 
+}  // namespace
 }  // namespace dragsim

@@ -160,7 +160,8 @@ class Simulation {
   // The vector kernel (bitwise equal results; automatic picks the widest the CPU has):
   // avx2 is the pair loop's, avx512 both the pair loop's and the kick-drift's.
   void set_pair_kernel(PairKernel kernel) { kernel_ = resolve_pair_kernel(kernel); }
-  // The AVX-512 pair loop asks for the pair arrays ahead from this many bodies on (default
+  // The AVX-512 pair loop asks for the pair arrays and the incidence list ahead from this
+  // many bodies on (default
   // kPrefetchPairsFrom, where they come from DRAM). Never a change of values: tests turn it
   // on for small scenes to run that path.
   void set_pair_prefetch_from(long bodies) { prefetch_pairs_from_ = bodies; }

@@ -49,7 +49,7 @@ int main(int argc, char** argv) {
     std::printf(" %ld", sim.thread_share_cuts()[t + 1] - sim.thread_share_cuts()[t]);
   std::printf("\n");
   const Simulation::HeadstartCounts h = sim.headstart_counts();
-  std::printf("head start: %.1f pairs per step ahead (%ld passes undone by a rebuild)\n",
+  std::printf("head start: %.1f pairs per step ahead, all threads together (%ld passes undone by a rebuild)\n",
               static_cast<double>(h.pairs) / static_cast<double>(steps + 100), h.undone);
   {
     const auto& c = sim.contacts();
