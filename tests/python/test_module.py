@@ -271,19 +271,19 @@ class Module(unittest.TestCase):
         # With a switch interval of 2 s, a thread that holds the GIL is not preempted: had the
         # replay held it, the main thread could not count at all between the replaying
         # thread's two marks. Released, the main thread counts all through the call. The
-        # replay must outlast the main thread's wake-up: on this VM that took more than the
-        # 4 ms of 249 steps from the class's run in one of four tries, so it replays 2499
-        # steps of a run of its own (some 40 ms).
+        # replay must outlast the main thread's wake-up: on this VM that took longer than the
+        # 249 steps from the class's run (about 10 ms) in one of four tries, so it replays
+        # 9999 steps of a run of its own (about 90 ms).
         d = os.path.join(self.root, "gil")
-        run_cli(d, steps=2600, extra=["output.checkpoint_every=2500", "output.force_chain_every=0"])
+        run_cli(d, steps=10100, extra=["output.checkpoint_every=10000", "output.force_chain_every=0"])
         run = dragsim.Run(d)
-        self.assertEqual(run.checkpoints, [0, 2500, 2600])
+        self.assertEqual(run.checkpoints, [0, 10000, 10100])
         marks = {}
         counter = [0]
 
         def replay():
             marks["start"] = counter[0]
-            run.state(2499)  # 2499 steps from the checkpoint at 0
+            run.state(9999)  # 9999 steps from the checkpoint at 0
             marks["end"] = counter[0]
 
         interval = sys.getswitchinterval()
