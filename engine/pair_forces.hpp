@@ -19,18 +19,18 @@ struct PairForceArgs {
   // Per-pair force on `first`: x and y side by side (fxy[2k], fxy[2k + 1]), so that the
   // gather reads both from one line; f_t along t.
   double *fxy, *ft;
-  // The gather's incidence list (ContactList::incident), only asked for ahead: entry 2k lies
-  // among the entries of the bodies near pair k's first body (the entries below a body are
-  // the pairs with a first body below it plus those with a second body below it), so the
-  // pair loop brings in the lines that its chunk's gather reads next.
+  // The gather's incidence list (ContactList::incident: two entries per pair, so entry 2k
+  // is in it for every pair k), only asked for ahead: entry 2k lies among the entries of the
+  // bodies near pair k's first body (the entries below a body are the pairs with a first
+  // body below it plus those with a second body below it), so the pair loop brings in the
+  // lines that its chunk's gather reads next.
   const std::uint32_t* incident;
-  long entries;  // its length
   double kn, eta_n, kt, eta_t, mu, dt, lx, ly;
   bool periodic_y, clip;
   long bodies;  // loads stay below this body (a vector loop may load eight in a row, and prefetch)
   // Whether the AVX-512 loop asks for the pair arrays and the incidence list ahead: only
-  // where they come from DRAM
-  // (kPrefetchPairsFrom bodies and more), since in cache the prefetches only cost.
+  // where they come from DRAM (kPrefetchPairsFrom bodies and more), since in cache the
+  // prefetches only cost.
   bool prefetch_pairs = false;
 };
 

@@ -93,7 +93,7 @@ void pair_forces_avx512(const PairForceArgs& a, long begin, long end) {
         __builtin_prefetch(a.spring + far, 1);
         __builtin_prefetch(a.ft + far, 1);
       }
-      if (2 * far < a.entries) __builtin_prefetch(a.incident + 2 * far);  // 16 entries: one line
+      __builtin_prefetch(a.incident + 2 * far);  // far < end: in the list; 16 entries, one line
     }
     if (const long ahead = static_cast<long>(i[0]) + kPrefetchAhead; ahead < a.bodies) {
       __builtin_prefetch(a.x + ahead);

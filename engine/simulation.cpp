@@ -233,7 +233,6 @@ void Simulation::pair_forces(long begin, long end) {
   PairForceArgs a{b.x.data(), b.y.data(), b.vx.data(), b.vy.data(), b.omega.data(), b.radius.data(),
                   contacts_.first.data(), contacts_.second.data(), contacts_.tangential_spring.data(),
                   contacts_.touching.data(), pair_fxy_.data(), pair_ft_.data(), contacts_.incident.data(),
-                  static_cast<long>(contacts_.incident.size()),
                   model_.normal_stiffness, model_.normal_damping, model_.tangential_stiffness,
                   model_.tangential_damping, model_.grain_friction, model_.dt, model_.box_x, model_.box_y,
                   model_.y_boundary == YBoundary::periodic, model_.clip_normal_force,

@@ -161,9 +161,8 @@ class Simulation {
   // avx2 is the pair loop's, avx512 both the pair loop's and the kick-drift's.
   void set_pair_kernel(PairKernel kernel) { kernel_ = resolve_pair_kernel(kernel); }
   // The AVX-512 pair loop asks for the pair arrays and the incidence list ahead from this
-  // many bodies on (default
-  // kPrefetchPairsFrom, where they come from DRAM). Never a change of values: tests turn it
-  // on for small scenes to run that path.
+  // many bodies on (default kPrefetchPairsFrom, where they come from DRAM). Never a change
+  // of values: tests turn it on for small scenes to run that path.
   void set_pair_prefetch_from(long bodies) { prefetch_pairs_from_ = bodies; }
   PairKernel pair_kernel() const { return kernel_; }
 
