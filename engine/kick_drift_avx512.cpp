@@ -17,16 +17,21 @@ struct Factors {
   __m512d inv_mass, spin_decay, spin_gain;  // the plate's x-force, which needs the mass, is not kept here
 };
 
-// kick_body (engine/simulation.cpp) on eight bodies: rolling resistance exactly, the
+// kick_body (engine/kick_body.hpp) on eight bodies: rolling resistance exactly, the
 // translational kick, then MODEL.md's plate-friction rule for the bodies that move.
+// With `moves` and `predicted_vx` (plate friction only): the lanes whose body moves, and
+// vx before the plate's rule (kick_body's pred_x), for the plate's force.
 template <bool PlateFriction>
 inline void kick8(__m512d& omega, __m512d& vx, __m512d& vy, __m512d fx, __m512d fy, __m512d torque,
-                  const Factors& f, __m512d h, __m512d plate_dv) {
+                  const Factors& f, __m512d h, __m512d plate_dv, __mmask8* moving = nullptr,
+                  __m512d* predicted_vx = nullptr) {
   omega = _mm512_add_pd(_mm512_mul_pd(omega, f.spin_decay), _mm512_mul_pd(torque, f.spin_gain));
   vx = _mm512_add_pd(vx, _mm512_mul_pd(_mm512_mul_pd(h, fx), f.inv_mass));
   vy = _mm512_add_pd(vy, _mm512_mul_pd(_mm512_mul_pd(h, fy), f.inv_mass));
   if (PlateFriction) {
     const __mmask8 moves = _mm512_cmp_pd_mask(f.inv_mass, _mm512_setzero_pd(), _CMP_NEQ_UQ);
+    if (moving) *moving = moves;
+    if (predicted_vx) *predicted_vx = vx;
     const __m512d speed = _mm512_sqrt_pd(_mm512_add_pd(_mm512_mul_pd(vx, vx), _mm512_mul_pd(vy, vy)));
     const __mmask8 stops = moves & _mm512_cmp_pd_mask(speed, plate_dv, _CMP_LE_OQ);
     const __mmask8 slides = moves & static_cast<__mmask8>(~stops);
@@ -56,17 +61,24 @@ inline __m512d wrap8(__m512d p, std::int32_t* image, __m512d box) {
 // classes: every line is asked for twice, which cost nothing measurable. A prefetch never
 // changes a value.
 constexpr long kClassAhead = 256;
-template <bool PlateFriction, bool FinishPendingKick>
-double kick_drift_avx512(const KickDriftArgs& a, long begin, long end, long first_grain) {
+
+namespace {
+
+// Sampled: the sampled step's pass (FinishPendingKick too), which also writes each body's
+// momentum and plate force between the kicks.
+template <bool PlateFriction, bool FinishPendingKick, bool Sampled>
+double kick_drift8(const KickDriftArgs& a, long begin, long end, long first_grain) {
+  static_assert(!Sampled || FinishPendingKick, "a sampled pass finishes the pending kick");
   // One register per factor, indexed by class: a permute instead of a load per body.
-  alignas(64) double table[3][kMaxVectorKickClasses] = {};  // classes past the last are never indexed
+  alignas(64) double table[4][kMaxVectorKickClasses] = {};  // classes past the last are never indexed
   for (int c = 0; c < a.classes && c < kMaxVectorKickClasses; ++c) {
     table[0][c] = a.factors[c].inv_mass;
     table[1][c] = a.factors[c].spin_decay;
     table[2][c] = a.factors[c].spin_gain;
+    table[3][c] = a.factors[c].mass;
   }
   const __m512d inv_mass_of = _mm512_load_pd(table[0]), spin_decay_of = _mm512_load_pd(table[1]);
-  const __m512d spin_gain_of = _mm512_load_pd(table[2]);
+  const __m512d spin_gain_of = _mm512_load_pd(table[2]), mass_of = _mm512_load_pd(table[3]);
   const __m512d h = _mm512_set1_pd(a.h), dt = _mm512_set1_pd(a.dt), plate_dv = _mm512_set1_pd(a.plate_dv);
   const __m512d lx = _mm512_set1_pd(a.lx), ly = _mm512_set1_pd(a.ly);
   if ((end - begin) % 8 != 0) throw std::invalid_argument("kick_drift_avx512: a range of whole groups of eight bodies");
@@ -81,7 +93,19 @@ double kick_drift_avx512(const KickDriftArgs& a, long begin, long end, long firs
     const __m512d torque = a.spins ? _mm512_loadu_pd(a.torque + i) : _mm512_setzero_pd();
     __m512d omega = a.spins ? _mm512_loadu_pd(a.omega + i) : _mm512_setzero_pd();
     __m512d vx = _mm512_loadu_pd(a.vx + i), vy = _mm512_loadu_pd(a.vy + i);
-    if (FinishPendingKick) kick8<PlateFriction>(omega, vx, vy, fx, fy, torque, f, h, plate_dv);
+    if (Sampled) {
+      __mmask8 moves = 0;
+      __m512d predicted_vx = vx;
+      kick8<PlateFriction>(omega, vx, vy, fx, fy, torque, f, h, plate_dv, &moves, &predicted_vx);
+      const __m512d mass = _mm512_permutexvar_pd(kind, mass_of);
+      const long at = i - a.sample_from;
+      _mm512_storeu_pd(a.momentum_x + at, _mm512_mul_pd(mass, vx));
+      _mm512_storeu_pd(a.momentum_y + at, _mm512_mul_pd(mass, vy));
+      if (PlateFriction)
+        _mm512_storeu_pd(a.plate_fx + at, _mm512_maskz_div_pd(moves, _mm512_mul_pd(mass, _mm512_sub_pd(vx, predicted_vx)), h));
+    } else if (FinishPendingKick) {
+      kick8<PlateFriction>(omega, vx, vy, fx, fy, torque, f, h, plate_dv);
+    }
     kick8<PlateFriction>(omega, vx, vy, fx, fy, torque, f, h, plate_dv);
     if (a.spins) _mm512_storeu_pd(a.omega + i, omega);
     _mm512_storeu_pd(a.vx + i, vx);
@@ -102,6 +126,20 @@ double kick_drift_avx512(const KickDriftArgs& a, long begin, long end, long firs
   return fastest;
 }
 
+}  // namespace
+
+template <bool PlateFriction, bool FinishPendingKick>
+double kick_drift_avx512(const KickDriftArgs& a, long begin, long end, long first_grain) {
+  return kick_drift8<PlateFriction, FinishPendingKick, false>(a, begin, end, first_grain);
+}
+
+template <bool PlateFriction>
+double sampled_kick_drift_avx512(const KickDriftArgs& a, long begin, long end, long first_grain) {
+  return kick_drift8<PlateFriction, true, true>(a, begin, end, first_grain);
+}
+
+template double sampled_kick_drift_avx512<false>(const KickDriftArgs&, long, long, long);
+template double sampled_kick_drift_avx512<true>(const KickDriftArgs&, long, long, long);
 template double kick_drift_avx512<false, false>(const KickDriftArgs&, long, long, long);
 template double kick_drift_avx512<false, true>(const KickDriftArgs&, long, long, long);
 template double kick_drift_avx512<true, false>(const KickDriftArgs&, long, long, long);

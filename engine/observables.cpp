@@ -249,7 +249,7 @@ std::size_t Simulation::memory_bytes() const {
          capacity_bytes(pair_fxy_, pair_ft_, wall_spring_bottom_, wall_spring_top_, block_wall_fx_, block_plate_fx_,
                         block_px_, block_py_,
                         wall_touching_, kick_class_, kick_factors_, block_first_pair_) +
-         headstart_bytes();
+         headstart_bytes() + sample_scratch_bytes();
 }
 
 std::size_t Simulation::headstart_bytes() const {

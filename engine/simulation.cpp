@@ -7,6 +7,7 @@
 
 #include "engine/contact_flags.hpp"
 #include "engine/early_runs.hpp"
+#include "engine/kick_body.hpp"
 #include "engine/pair_forces.hpp"
 #include "engine/pair_sum.hpp"
 
@@ -376,9 +377,7 @@ bool Simulation::force_pass(AfterForces next, std::uint64_t pass) {
       case AfterForces::sampled_kick_drift:
         // The same operations as the kick-drift's (kick_body twice, then the drift), with
         // the step's state seen in between: the same bits.
-        if (plate) half_kick<true>(a, b); else half_kick<false>(a, b);
-        if (a == 0 && b > 0) tracer_at_sample_ = tracer_part();
-        fastest = std::max(fastest, plate ? kick_drift<true, false>(a, b) : kick_drift<false, false>(a, b));
+        fastest = std::max(fastest, plate ? sampled_kick_drift<true>(a, b) : sampled_kick_drift<false>(a, b));
         break;
       case AfterForces::nothing: break;
     }
@@ -517,68 +516,6 @@ template <bool Friction, bool Walls, bool Spins>
   }
 }
 
-namespace {
-
-// One half-kick of body i over h: rolling resistance exactly, then the translational kick
-// with MODEL.md's plate-friction rule. Returns the plate's x-force on the body.
-template <bool PlateFriction>
-inline double kick_body(Bodies& b, long i, double h, double plate_dv, const KickFactors& f) {
-  b.omega[i] = b.omega[i] * f.spin_decay + b.torque[i] * f.spin_gain;
-  // A prescribed velocity has inv_mass 0: the kick adds exactly 0 and plate friction skips it.
-  double vx = b.vx[i] + h * b.fx[i] * f.inv_mass;
-  double vy = b.vy[i] + h * b.fy[i] * f.inv_mass;
-  double plate_x = 0.0;
-  if (PlateFriction && f.inv_mass != 0.0) {
-    // Remove min(mu g h, |v_pred|) along v_pred: never reverses a velocity, and holds a
-    // body at rest under small forces (static friction).
-    const double speed = std::sqrt(vx * vx + vy * vy);
-    const double pred_x = vx;
-    if (speed <= plate_dv) {
-      vx = 0.0;
-      vy = 0.0;
-    } else {
-      const double scale = plate_dv / speed;
-      vx -= scale * vx;
-      vy -= scale * vy;
-    }
-    plate_x = f.mass * (vx - pred_x) / h;
-  }
-  b.vx[i] = vx;
-  b.vy[i] = vy;
-  return plate_x;
-}
-
-}  // namespace
-
-// Bodies [begin, end), begin on a sum block: the second half-kick, and the plate's force
-// and the grains' momentum per block.
-template <bool PlateFriction>
-void Simulation::half_kick(long begin, long end) {
-  Bodies& b = bodies_;
-  const double h = 0.5 * model_.dt;
-  const double plate_dv = model_.plate_friction * model_.gravity * h;  // mu g h
-  const KickFactors* factors = kick_factors_.data();
-  const std::uint32_t* kind = kick_class_.data();
-  const long first_grain = has_tracer_ ? 1 : 0;
-  double plate = 0.0, px = 0.0, py = 0.0;
-  for (long i = begin; i < end; ++i) {
-    const KickFactors& f = factors[kind[i]];
-    const double plate_x = kick_body<PlateFriction>(b, i, h, plate_dv, f);
-    if (PlateFriction) plate += plate_x;
-    if (i >= first_grain) {  // the same products as sum_grain_momentum (f.mass is mass[i])
-      px += f.mass * b.vx[i];
-      py += f.mass * b.vy[i];
-    }
-    if ((i + 1) % kSumBlock == 0 || i + 1 == end) {
-      const long block = i / kSumBlock;
-      if (PlateFriction) block_plate_fx_[block] = plate;
-      block_px_[block] = px;
-      block_py_[block] = py;
-      plate = px = py = 0.0;
-    }
-  }
-}
-
 // Bodies [begin, end): the last step's pending second half-kick when FinishPendingKick (its
 // plate and momentum sums are not kept: nothing may read them before the next complete
 // step or complete_kick() renews them), the first half-kick and the drift. Returns the
@@ -608,21 +545,14 @@ double Simulation::kick_drift(long begin, long end) {
     const KickFactors& f = factors[kind[i]];
     if (FinishPendingKick) kick_body<PlateFriction>(b, i, h, plate_dv, f);
     kick_body<PlateFriction>(b, i, h, plate_dv, f);
-    const double vx = b.vx[i], vy = b.vy[i];
-    double x = b.x[i] + dt * vx;
-    if (x >= lx) { x -= lx; ++b.image_x[i]; }
-    else if (x < 0.0) { x += lx; --b.image_x[i]; }
-    b.x[i] = x;
-    double y = b.y[i] + dt * vy;
-    if (periodic_y) {
-      if (y >= ly) { y -= ly; ++b.image_y[i]; }
-      else if (y < 0.0) { y += ly; --b.image_y[i]; }
-    }
-    b.y[i] = y;
-    if (i >= first_grain) fastest = std::max(fastest, vx * vx + vy * vy);
+    drift_body(b, i, dt, lx, ly, periodic_y);
+    if (i >= first_grain) fastest = std::max(fastest, b.vx[i] * b.vx[i] + b.vy[i] * b.vy[i]);
   }
   return fastest;
 }
+
+template double Simulation::kick_drift<false, false>(long, long);  // also called from half_kick.cpp
+template double Simulation::kick_drift<true, false>(long, long);
 
 // The Verlet-skin check after the share's drift (`fastest`: its grains' largest v^2 in it).
 // Returns true when some body has moved more than half the skin since the last list
@@ -683,6 +613,7 @@ void Simulation::advance(long steps, StepEnd end, long sample_every) {
   if (sample_every > 0 && (step_ + steps) % sample_every == 0 && end != StepEnd::complete)
     throw std::logic_error("advance: a sample step that ends an advance must end it complete (StepEnd::complete)");
   reserve_headstarts();  // before any state changes: it may throw std::bad_alloc
+  reserve_sample_scratch(sample_every > 0);
   pair_forces_known_ = true;
   const bool plate = model_.has_plate_friction();
   const bool first_finishes_kick = kick_pending_, complete = end == StepEnd::complete;

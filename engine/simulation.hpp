@@ -268,6 +268,17 @@ class Simulation {
   void add_constant_forces(long begin, long end);
   template <bool PlateFriction> void half_kick(long begin, long end);
   template <bool PlateFriction, bool FinishPendingKick> double kick_drift(long begin, long end);
+  // A sampled step's bodies [begin, end) (engine/half_kick.cpp): the same operations as
+  // half_kick, the tracer's state kept for the sample, then kick_drift<PlateFriction, false>.
+  template <bool PlateFriction> double sampled_kick_drift(long begin, long end);
+  // Per thread: each body's products for half_kick's sums, from a sampled step's vector
+  // loop (a chunk's worth, sized before the steps by reserve_sample_scratch).
+  struct alignas(64) SampleScratch {
+    std::vector<double> momentum_x, momentum_y, plate_fx;
+  };
+  template <bool PlateFriction> void add_sample_sums(long begin, long end, const SampleScratch& s);
+  void reserve_sample_scratch(bool sampled);  // before an advance that samples: may throw
+  std::size_t sample_scratch_bytes() const;
   // Whether some body has moved far enough for a list rebuild; every thread of the team
   // calls it (a barrier) and gets the same answer.
   // `next_pass` numbers the pass that follows (its first pairs may get a head start).
@@ -343,6 +354,7 @@ class Simulation {
   // at the vote computed 400-700 a step on average at 15k on two threads.
   static constexpr long kHeadstartMostPairs = 2048;
   std::vector<Headstart> headstarts_;
+  std::vector<SampleScratch> sample_scratch_;
   std::vector<ContactList::SearchPart> search_parts_;  // a team rebuild's, per thread
   std::vector<std::exception_ptr> search_failures_;
   bool use_headstart_ = true;

@@ -729,7 +729,9 @@ std::uint64_t bits(double v) {
 // does not end an advance (Simulation::advance with sample_every). They must be the very
 // values that sample() reads after an advance ending complete at that step: here against
 // such a run, every 10 steps, on one to three threads with the cuts (both phases') jumping,
-// in chunks of one block, with advances of 1 to 60 steps that end anywhere.
+// in chunks of one block and of five (a sampled step's vector pass sums four whole blocks
+// side by side, engine/half_kick.cpp), with advances of 1 to 60 steps that end anywhere,
+// and with the scalar kernel, whose sampled step takes the two loops.
 TEST(Determinism, SamplesInsideAnAdvanceAreTheSamplesAtItsEnd) {
   Lcg rng(4242);
   constexpr long every = 10, steps = 600;
@@ -743,9 +745,15 @@ TEST(Determinism, SamplesInsideAnAdvanceAreTheSamplesAtItsEnd) {
       stops.advance(every, StepEnd::complete);
       expected.push_back(stops.sample());
     }
-    for (const int threads : {1, 2, 3}) {
+    struct Way { int threads; long chunk_blocks; PairKernel kernel; };
+    for (const Way way : {Way{1, 1, PairKernel::automatic}, Way{2, 1, PairKernel::automatic}, Way{3, 1, PairKernel::automatic},
+                          Way{1, 5, PairKernel::automatic}, Way{2, 5, PairKernel::automatic}, Way{2, 5, PairKernel::scalar}}) {
+      const int threads = way.threads;
+      SCOPED_TRACE("chunks of " + std::to_string(way.chunk_blocks) + " blocks" +
+                   (way.kernel == PairKernel::scalar ? ", scalar kernel" : ""));
       Simulation sim(s.model(), setup.bodies, setup.has_tracer, threads);
-      sim.set_pass_chunk(1);
+      sim.set_pass_chunk(way.chunk_blocks);
+      sim.set_pair_kernel(way.kernel);
       std::vector<StepSample> got;
       while (sim.step_count() < steps) {
         if (threads > 1) sim.fix_thread_shares(random_cuts(rng, threads, blocks), random_cuts(rng, threads, blocks));

@@ -1,5 +1,5 @@
 // The AVX-512 kick-drift against a scalar copy of the engine's loop (kick_body and the drift
-// in engine/simulation.cpp), on hand-made arrays: every array and the returned largest v^2
+// in engine/kick_body.hpp), on hand-made arrays: every array and the returned largest v^2
 // must be bitwise the same. The vector loop takes whole groups of eight, the scalar copy the
 // rest, as Simulation::kick_drift splits a share. The engine's own tests compare whole states; this one also sees
 // the returned speed, which only moves the Verlet-skin bound and so never shows in a state.
@@ -26,7 +26,7 @@ struct Arrays {
   std::vector<std::uint32_t> kind;
 };
 
-// Simulation::kick_drift's scalar loop, written out from engine/simulation.cpp.
+// Simulation::kick_drift's scalar loop, written out from engine/kick_body.hpp.
 template <bool Plate, bool Finish>
 double scalar_kick_drift(Arrays& b, const std::vector<KickFactors>& factors, const KickDriftArgs& a, long begin, long end,
                          long first_grain) {
@@ -220,4 +220,105 @@ TEST(KickDrift, WithoutSpinsTheVectorLoopLeavesOmegaAndTorqueAlone) {
       ASSERT_TRUE(std::isnan(vector.torque[i])) << "torque written: body " << i;
     }
   }
+}
+
+namespace {
+
+// A sampled step's scalar reference (Simulation::half_kick's kick_body and its products for
+// the sums, then kick_drift<Plate, false>): each body's m v and plate x-force between the
+// kicks, as engine/kick_body.hpp computes them.
+template <bool Plate>
+void scalar_sampled(Arrays& b, const std::vector<KickFactors>& factors, const KickDriftArgs& a, long begin, long end,
+                    std::vector<double>& mx, std::vector<double>& my, std::vector<double>& plate) {
+  for (long i = begin; i < end; ++i) {
+    const KickFactors& f = factors[b.kind[i]];
+    b.omega[i] = b.omega[i] * f.spin_decay + b.torque[i] * f.spin_gain;
+    double vx = b.vx[i] + a.h * b.fx[i] * f.inv_mass;
+    double vy = b.vy[i] + a.h * b.fy[i] * f.inv_mass;
+    double plate_x = 0.0;
+    if (Plate && f.inv_mass != 0.0) {
+      const double speed = std::sqrt(vx * vx + vy * vy);
+      const double pred_x = vx;
+      if (speed <= a.plate_dv) {
+        vx = 0.0;
+        vy = 0.0;
+      } else {
+        const double scale = a.plate_dv / speed;
+        vx -= scale * vx;
+        vy -= scale * vy;
+      }
+      plate_x = f.mass * (vx - pred_x) / a.h;
+    }
+    b.vx[i] = vx;
+    b.vy[i] = vy;
+    mx[static_cast<std::size_t>(i - begin)] = f.mass * vx;
+    my[static_cast<std::size_t>(i - begin)] = f.mass * vy;
+    plate[static_cast<std::size_t>(i - begin)] = plate_x;
+  }
+}
+
+template <bool Plate>
+void compare_sampled(long begin, long end, bool periodic_y) {
+  const double plate_dv = Plate ? 0.004 : 0.0;
+  std::vector<KickFactors> factors;
+  Arrays scalar = make_bodies(factors, plate_dv), vector = scalar;
+  const long n = end - begin;
+  std::vector<double> want_mx(n), want_my(n), want_plate(n);
+  const KickDriftArgs sa = args_for(scalar, factors, periodic_y, plate_dv);
+  scalar_sampled<Plate>(scalar, factors, sa, begin, end, want_mx, want_my, want_plate);
+  const double want = scalar_kick_drift<Plate, false>(scalar, factors, sa, begin, end, 1);
+  // The scratch holds garbage where nothing is written: a lane left out would show.
+  std::vector<double> mx(n, -7.0), my(n, -7.0), plate(n, Plate ? -7.0 : 0.0);
+  KickDriftArgs va = args_for(vector, factors, periodic_y, plate_dv);
+  va.momentum_x = mx.data();
+  va.momentum_y = my.data();
+  va.plate_fx = Plate ? plate.data() : nullptr;
+  va.sample_from = begin;
+  const double got = sampled_kick_drift_avx512<Plate>(va, begin, end, 1);
+  std::uint64_t w, g;
+  std::memcpy(&w, &want, 8);
+  std::memcpy(&g, &got, 8);
+  EXPECT_EQ(w, g) << "largest v^2: " << want << " against " << got;
+  EXPECT_TRUE(same_bits(scalar.x, vector.x));
+  EXPECT_TRUE(same_bits(scalar.y, vector.y));
+  EXPECT_TRUE(same_bits(scalar.vx, vector.vx));
+  EXPECT_TRUE(same_bits(scalar.vy, vector.vy));
+  EXPECT_TRUE(same_bits(scalar.omega, vector.omega));
+  EXPECT_EQ(scalar.image_x, vector.image_x);
+  EXPECT_EQ(scalar.image_y, vector.image_y);
+  EXPECT_TRUE(same_bits(want_mx, mx)) << "m vx between the kicks";
+  EXPECT_TRUE(same_bits(want_my, my)) << "m vy between the kicks";
+  if (Plate) {
+    EXPECT_TRUE(same_bits(want_plate, plate)) << "the plate's x-force of the first kick";
+  }
+}
+
+}  // namespace
+
+// A sampled step's vector pass (engine/half_kick.cpp) does both kicks and the drift at once
+// and leaves the first kick's products for the sample's sums: the state and the products
+// must be bitwise those of the two scalar loops, with plate friction (bodies that stop, one
+// at exactly the stopping speed, a prescribed one whose force is +0) and without.
+TEST(KickDrift, SampledVectorLoopIsBitwiseTheHalfKickThenTheKickDrift) {
+  if (!cpu_has_avx512()) GTEST_SKIP() << "this CPU has no AVX-512: the kick-drift runs scalar here";
+  const long ranges[][2] = {{8, 56}, {16, 24}, {3, 59}};
+  for (const auto& r : ranges)
+    for (const bool periodic_y : {false, true}) {
+      SCOPED_TRACE("bodies [" + std::to_string(r[0]) + ", " + std::to_string(r[1]) + ")" +
+                   (periodic_y ? ", periodic y" : ", walls"));
+      compare_sampled<false>(r[0], r[1], periodic_y);
+      compare_sampled<true>(r[0], r[1], periodic_y);
+    }
+  // The plate's force is there to be seen: some bodies lose speed to it, and the
+  // prescribed class's force is +0.
+  std::vector<KickFactors> factors;
+  Arrays b = make_bodies(factors, 0.004);
+  std::vector<double> mx(48), my(48), plate(48);
+  KickDriftArgs a = args_for(b, factors, true, 0.004);
+  scalar_sampled<true>(b, factors, a, 8, 56, mx, my, plate);
+  EXPECT_GT(std::count_if(plate.begin(), plate.end(), [](double p) { return p != 0.0; }), 20);
+  for (long i = 8; i < 56; ++i)
+    if (b.kind[i] == 7) {
+      EXPECT_EQ(std::bit_cast<std::uint64_t>(plate[i - 8]), 0u) << "body " << i;
+    }
 }
