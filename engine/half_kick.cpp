@@ -41,8 +41,9 @@ void Simulation::half_kick(long begin, long end) {
   }
 }
 
-// A sampled step spent about 19% more than another on one thread as on two: half_kick is a
-// second pass over the chunk's bodies (bound by its loads and stores, not its sums). Here
+// A sampled step (every 10 steps in a run) took about 19% longer than another, on each
+// thread of a team alike: half_kick is a second pass over the chunk's bodies (bound by its
+// loads and stores, not by its sums), about 1.6% of a run's time in all. Here
 // the vector loop does the two kicks and the drift in one pass, as kick_drift does, and
 // leaves each body's products for the sums in the thread's scratch between the kicks; the
 // sums are then half_kick's, in its order. The first block (the tracer's, whose state the
@@ -53,9 +54,7 @@ double Simulation::sampled_kick_drift(long begin, long end) {
   const auto thread = static_cast<std::size_t>(omp_get_thread_num());
   // The scratch holds a pass chunk (reserve_sample_scratch before the steps): a longer
   // range, which force_pass never asks for, would take the two loops.
-  const bool fused = kernel_ == PairKernel::avx512 &&
-                     kick_factors_.size() <= static_cast<std::size_t>(kMaxVectorKickClasses) &&
-                     thread < sample_scratch_.size() &&
+  const bool fused = vector_kicks() && thread < sample_scratch_.size() &&
                      static_cast<long>(sample_scratch_[thread].momentum_x.size()) >= end - begin &&
                      (!PlateFriction || static_cast<long>(sample_scratch_[thread].plate_fx.size()) >= end - begin);
   double fastest = 0.0;
@@ -70,31 +69,23 @@ double Simulation::sampled_kick_drift(long begin, long end) {
   if (from >= end) return fastest;
   SampleScratch& s = sample_scratch_[thread];
   Bodies& b = bodies_;
-  const double h = 0.5 * model_.dt, dt = model_.dt, lx = model_.box_x, ly = model_.box_y;
-  const double plate_dv = model_.plate_friction * model_.gravity * h;
-  const bool periodic_y = model_.y_boundary == YBoundary::periodic;
-  const KickFactors* factors = kick_factors_.data();
-  const std::uint32_t* kind = kick_class_.data();
+  KickDriftArgs a = kick_drift_args();
+  a.momentum_x = s.momentum_x.data();
+  a.momentum_y = s.momentum_y.data();
+  a.plate_fx = PlateFriction ? s.plate_fx.data() : nullptr;
+  a.sample_from = from;
   const long first_grain = has_tracer_ ? 1 : 0;
   const long vector_end = from + (end - from) / 8 * 8;
-  KickDriftArgs args{b.x.data(), b.y.data(), b.vx.data(), b.vy.data(), b.omega.data(),
-                     b.fx.data(), b.fy.data(), b.torque.data(), b.image_x.data(), b.image_y.data(),
-                     kind, factors, static_cast<int>(kick_factors_.size()), h, dt, lx, ly, plate_dv, periodic_y,
-                     !spins_stay_zero_, static_cast<long>(b.size())};
-  args.momentum_x = s.momentum_x.data();
-  args.momentum_y = s.momentum_y.data();
-  args.plate_fx = PlateFriction ? s.plate_fx.data() : nullptr;
-  args.sample_from = from;
-  fastest = std::max(fastest, sampled_kick_drift_avx512<PlateFriction>(args, from, vector_end, first_grain));
+  fastest = std::max(fastest, sampled_kick_drift_avx512<PlateFriction>(a, from, vector_end, first_grain));
   for (long i = vector_end; i < end; ++i) {
-    const KickFactors& f = factors[kind[i]];
-    const double plate_x = kick_body<PlateFriction>(b, i, h, plate_dv, f);
+    const KickFactors& f = a.factors[a.kick_class[i]];
+    const double plate_x = kick_body<PlateFriction>(b, i, a.h, a.plate_dv, f);
     const auto at = static_cast<std::size_t>(i - from);
     s.momentum_x[at] = f.mass * b.vx[i];
     s.momentum_y[at] = f.mass * b.vy[i];
     if (PlateFriction) s.plate_fx[at] = plate_x;
-    kick_body<PlateFriction>(b, i, h, plate_dv, f);
-    drift_body(b, i, dt, lx, ly, periodic_y);
+    kick_body<PlateFriction>(b, i, a.h, a.plate_dv, f);
+    drift_body(b, i, a.dt, a.lx, a.ly, a.periodic_y);
     if (i >= first_grain) fastest = std::max(fastest, b.vx[i] * b.vx[i] + b.vy[i] * b.vy[i]);
   }
   add_sample_sums<PlateFriction>(from, end, s);
@@ -108,16 +99,16 @@ double Simulation::sampled_kick_drift(long begin, long end) {
 // nothing else the chain's latency is its cost.
 template <bool PlateFriction>
 void Simulation::add_sample_sums(long begin, long end, const SampleScratch& s) {
-  const double* mx = s.momentum_x.data() - begin;
-  const double* my = s.momentum_y.data() - begin;
-  const double* pf = PlateFriction ? s.plate_fx.data() - begin : nullptr;
+  const double* mx = s.momentum_x.data();  // body i at i - begin
+  const double* my = s.momentum_y.data();
+  const double* pf = PlateFriction ? s.plate_fx.data() : nullptr;
   constexpr long kSide = 4;
   long i = begin;
   if (i % kSumBlock == 0) {
     for (; i + kSide * kSumBlock <= end; i += kSide * kSumBlock) {
       double px0 = 0.0, px1 = 0.0, px2 = 0.0, px3 = 0.0, py0 = 0.0, py1 = 0.0, py2 = 0.0, py3 = 0.0;
       double p0 = 0.0, p1 = 0.0, p2 = 0.0, p3 = 0.0;
-      for (long k = i; k < i + kSumBlock; ++k) {
+      for (long k = i - begin; k < i - begin + kSumBlock; ++k) {
         px0 += mx[k];
         px1 += mx[k + kSumBlock];
         px2 += mx[k + 2 * kSumBlock];
@@ -145,9 +136,9 @@ void Simulation::add_sample_sums(long begin, long end, const SampleScratch& s) {
   }
   double plate = 0.0, px = 0.0, py = 0.0;
   for (; i < end; ++i) {
-    if (PlateFriction) plate += pf[i];
-    px += mx[i];
-    py += my[i];
+    if (PlateFriction) plate += pf[i - begin];
+    px += mx[i - begin];
+    py += my[i - begin];
     if ((i + 1) % kSumBlock == 0 || i + 1 == end) {
       const auto block = static_cast<std::size_t>(i / kSumBlock);
       if (PlateFriction) block_plate_fx_[block] = plate;
@@ -160,7 +151,9 @@ void Simulation::add_sample_sums(long begin, long end, const SampleScratch& s) {
 
 void Simulation::reserve_sample_scratch(bool sampled) {
   if (!sampled) return;
-  const auto room = static_cast<std::size_t>(pass_chunk_);
+  // A chunk never holds more than the bodies (rounded up to a block).
+  const auto room = static_cast<std::size_t>(
+      std::min(pass_chunk_, sum_blocks(static_cast<long>(bodies_.size())) * kSumBlock));
   const bool plate = model_.has_plate_friction();
   sample_scratch_.resize(static_cast<std::size_t>(threads_));
   for (SampleScratch& s : sample_scratch_) {

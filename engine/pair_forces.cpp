@@ -94,6 +94,12 @@ template double kick_drift_avx512<false, false>(const KickDriftArgs&, long, long
 template double kick_drift_avx512<false, true>(const KickDriftArgs&, long, long, long);
 template double kick_drift_avx512<true, false>(const KickDriftArgs&, long, long, long);
 template double kick_drift_avx512<true, true>(const KickDriftArgs&, long, long, long);
+template <bool PlateFriction>
+double sampled_kick_drift_avx512(const KickDriftArgs&, long, long, long) {
+  throw std::logic_error("sampled_kick_drift_avx512 called in a build without the AVX-512 files");
+}
+template double sampled_kick_drift_avx512<false>(const KickDriftArgs&, long, long, long);
+template double sampled_kick_drift_avx512<true>(const KickDriftArgs&, long, long, long);
 #endif
 
 bool cpu_has_avx2() {

@@ -523,32 +523,38 @@ template <bool Friction, bool Walls, bool Spins>
 template <bool PlateFriction, bool FinishPendingKick>
 double Simulation::kick_drift(long begin, long end) {
   Bodies& b = bodies_;
-  const double h = 0.5 * model_.dt, dt = model_.dt, lx = model_.box_x, ly = model_.box_y;
-  const double plate_dv = model_.plate_friction * model_.gravity * h;
-  const bool periodic_y = model_.y_boundary == YBoundary::periodic;
-  const KickFactors* factors = kick_factors_.data();
-  const std::uint32_t* kind = kick_class_.data();
+  const KickDriftArgs a = kick_drift_args();
   const long first_grain = has_tracer_ ? 1 : 0;
   double fastest = 0.0;
   long i = begin;
-  if (kernel_ == PairKernel::avx512 && kick_factors_.size() <= static_cast<std::size_t>(kMaxVectorKickClasses)) {
+  if (vector_kicks()) {
     // Whole groups of eight in the vector loop; the scalar loop below takes the rest.
     const long vector_end = begin + (end - begin) / 8 * 8;
-    const KickDriftArgs args{b.x.data(), b.y.data(), b.vx.data(), b.vy.data(), b.omega.data(),
-                             b.fx.data(), b.fy.data(), b.torque.data(), b.image_x.data(), b.image_y.data(),
-                             kind, factors, static_cast<int>(kick_factors_.size()), h, dt, lx, ly, plate_dv, periodic_y,
-                             !spins_stay_zero_, static_cast<long>(b.size())};
-    fastest = kick_drift_avx512<PlateFriction, FinishPendingKick>(args, begin, vector_end, first_grain);
+    fastest = kick_drift_avx512<PlateFriction, FinishPendingKick>(a, begin, vector_end, first_grain);
     i = vector_end;
   }
   for (; i < end; ++i) {
-    const KickFactors& f = factors[kind[i]];
-    if (FinishPendingKick) kick_body<PlateFriction>(b, i, h, plate_dv, f);
-    kick_body<PlateFriction>(b, i, h, plate_dv, f);
-    drift_body(b, i, dt, lx, ly, periodic_y);
+    const KickFactors& f = a.factors[a.kick_class[i]];
+    if (FinishPendingKick) kick_body<PlateFriction>(b, i, a.h, a.plate_dv, f);
+    kick_body<PlateFriction>(b, i, a.h, a.plate_dv, f);
+    drift_body(b, i, a.dt, a.lx, a.ly, a.periodic_y);
     if (i >= first_grain) fastest = std::max(fastest, b.vx[i] * b.vx[i] + b.vy[i] * b.vy[i]);
   }
   return fastest;
+}
+
+KickDriftArgs Simulation::kick_drift_args() {
+  Bodies& b = bodies_;
+  const double h = 0.5 * model_.dt;
+  return {b.x.data(), b.y.data(), b.vx.data(), b.vy.data(), b.omega.data(), b.fx.data(), b.fy.data(), b.torque.data(),
+          b.image_x.data(), b.image_y.data(), kick_class_.data(), kick_factors_.data(),
+          static_cast<int>(kick_factors_.size()), h, model_.dt, model_.box_x, model_.box_y,
+          model_.plate_friction * model_.gravity * h,  // mu g h
+          model_.y_boundary == YBoundary::periodic, !spins_stay_zero_, static_cast<long>(b.size())};
+}
+
+bool Simulation::vector_kicks() const {
+  return kernel_ == PairKernel::avx512 && kick_factors_.size() <= static_cast<std::size_t>(kMaxVectorKickClasses);
 }
 
 template double Simulation::kick_drift<false, false>(long, long);  // also called from half_kick.cpp

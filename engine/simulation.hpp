@@ -268,6 +268,8 @@ class Simulation {
   void add_constant_forces(long begin, long end);
   template <bool PlateFriction> void half_kick(long begin, long end);
   template <bool PlateFriction, bool FinishPendingKick> double kick_drift(long begin, long end);
+  KickDriftArgs kick_drift_args();  // the body loops' arrays and constants
+  bool vector_kicks() const;        // whether the AVX-512 kick-drift takes the groups of eight
   // A sampled step's bodies [begin, end) (engine/half_kick.cpp): the same operations as
   // half_kick, the tracer's state kept for the sample, then kick_drift<PlateFriction, false>.
   template <bool PlateFriction> double sampled_kick_drift(long begin, long end);
