@@ -19,7 +19,7 @@ struct Factors {
 
 // kick_body (engine/kick_body.hpp) on eight bodies: rolling resistance exactly, the
 // translational kick, then MODEL.md's plate-friction rule for the bodies that move.
-// With `moves` and `predicted_vx` (plate friction only): the lanes whose body moves, and
+// With `moving` and `predicted_vx` (plate friction only): the lanes whose body moves, and
 // vx before the plate's rule (kick_body's pred_x), for the plate's force.
 template <bool PlateFriction>
 inline void kick8(__m512d& omega, __m512d& vx, __m512d& vy, __m512d fx, __m512d fy, __m512d torque,
