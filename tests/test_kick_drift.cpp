@@ -26,33 +26,41 @@ struct Arrays {
   std::vector<std::uint32_t> kind;
 };
 
+// kick_body (engine/kick_body.hpp) written out: one half-kick of body i; returns the
+// plate's x-force.
+template <bool Plate>
+double scalar_kick(Arrays& b, long i, const KickFactors& f, const KickDriftArgs& a) {
+  b.omega[i] = b.omega[i] * f.spin_decay + b.torque[i] * f.spin_gain;
+  double vx = b.vx[i] + a.h * b.fx[i] * f.inv_mass;
+  double vy = b.vy[i] + a.h * b.fy[i] * f.inv_mass;
+  double plate_x = 0.0;
+  if (Plate && f.inv_mass != 0.0) {
+    const double speed = std::sqrt(vx * vx + vy * vy);
+    const double pred_x = vx;
+    if (speed <= a.plate_dv) {
+      vx = 0.0;
+      vy = 0.0;
+    } else {
+      const double scale = a.plate_dv / speed;
+      vx -= scale * vx;
+      vy -= scale * vy;
+    }
+    plate_x = f.mass * (vx - pred_x) / a.h;
+  }
+  b.vx[i] = vx;
+  b.vy[i] = vy;
+  return plate_x;
+}
+
 // Simulation::kick_drift's scalar loop, written out from engine/kick_body.hpp.
 template <bool Plate, bool Finish>
 double scalar_kick_drift(Arrays& b, const std::vector<KickFactors>& factors, const KickDriftArgs& a, long begin, long end,
                          long first_grain) {
-  auto kick = [&](long i, const KickFactors& f) {
-    b.omega[i] = b.omega[i] * f.spin_decay + b.torque[i] * f.spin_gain;
-    double vx = b.vx[i] + a.h * b.fx[i] * f.inv_mass;
-    double vy = b.vy[i] + a.h * b.fy[i] * f.inv_mass;
-    if (Plate && f.inv_mass != 0.0) {
-      const double speed = std::sqrt(vx * vx + vy * vy);
-      if (speed <= a.plate_dv) {
-        vx = 0.0;
-        vy = 0.0;
-      } else {
-        const double scale = a.plate_dv / speed;
-        vx -= scale * vx;
-        vy -= scale * vy;
-      }
-    }
-    b.vx[i] = vx;
-    b.vy[i] = vy;
-  };
   double fastest = 0.0;
   for (long i = begin; i < end; ++i) {
     const KickFactors& f = factors[b.kind[i]];
-    if (Finish) kick(i, f);
-    kick(i, f);
+    if (Finish) scalar_kick<Plate>(b, i, f, a);
+    scalar_kick<Plate>(b, i, f, a);
     const double vx = b.vx[i], vy = b.vy[i];
     double x = b.x[i] + a.dt * vx;
     if (x >= a.lx) { x -= a.lx; ++b.image_x[i]; }
@@ -77,6 +85,21 @@ KickDriftArgs args_for(Arrays& b, const std::vector<KickFactors>& factors, bool 
 
 bool same_bits(const std::vector<double>& a, const std::vector<double>& b) {
   return a.size() == b.size() && std::memcmp(a.data(), b.data(), a.size() * sizeof(double)) == 0;
+}
+
+// The scalar copy's and the vector loop's bodies and largest v^2, bit for bit.
+void expect_same_kick_drift(const Arrays& scalar, const Arrays& vector, double want, double got) {
+  std::uint64_t w, g;
+  std::memcpy(&w, &want, 8);
+  std::memcpy(&g, &got, 8);
+  EXPECT_EQ(w, g) << "largest v^2: " << want << " against " << got;
+  EXPECT_TRUE(same_bits(scalar.x, vector.x));
+  EXPECT_TRUE(same_bits(scalar.y, vector.y));
+  EXPECT_TRUE(same_bits(scalar.vx, vector.vx));
+  EXPECT_TRUE(same_bits(scalar.vy, vector.vy));
+  EXPECT_TRUE(same_bits(scalar.omega, vector.omega));
+  EXPECT_EQ(scalar.image_x, vector.image_x);
+  EXPECT_EQ(scalar.image_y, vector.image_y);
 }
 
 // 61 bodies with 8 classes (the most the registers hold; class 7 is a prescribed body with
@@ -125,17 +148,7 @@ void compare(long begin, long end, long first_grain, bool periodic_y) {
   const long groups_end = begin + (end - begin) / 8 * 8;
   const double got = std::max(kick_drift_avx512<Plate, Finish>(va, begin, groups_end, first_grain),
                               scalar_kick_drift<Plate, Finish>(vector, factors, va, groups_end, end, first_grain));
-  std::uint64_t w, g;
-  std::memcpy(&w, &want, 8);
-  std::memcpy(&g, &got, 8);
-  EXPECT_EQ(w, g) << "largest v^2: " << want << " against " << got;
-  EXPECT_TRUE(same_bits(scalar.x, vector.x));
-  EXPECT_TRUE(same_bits(scalar.y, vector.y));
-  EXPECT_TRUE(same_bits(scalar.vx, vector.vx));
-  EXPECT_TRUE(same_bits(scalar.vy, vector.vy));
-  EXPECT_TRUE(same_bits(scalar.omega, vector.omega));
-  EXPECT_EQ(scalar.image_x, vector.image_x);
-  EXPECT_EQ(scalar.image_y, vector.image_y);
+  expect_same_kick_drift(scalar, vector, want, got);
 }
 
 }  // namespace
@@ -232,28 +245,10 @@ void scalar_sampled(Arrays& b, const std::vector<KickFactors>& factors, const Ki
                     std::vector<double>& mx, std::vector<double>& my, std::vector<double>& plate) {
   for (long i = begin; i < end; ++i) {
     const KickFactors& f = factors[b.kind[i]];
-    b.omega[i] = b.omega[i] * f.spin_decay + b.torque[i] * f.spin_gain;
-    double vx = b.vx[i] + a.h * b.fx[i] * f.inv_mass;
-    double vy = b.vy[i] + a.h * b.fy[i] * f.inv_mass;
-    double plate_x = 0.0;
-    if (Plate && f.inv_mass != 0.0) {
-      const double speed = std::sqrt(vx * vx + vy * vy);
-      const double pred_x = vx;
-      if (speed <= a.plate_dv) {
-        vx = 0.0;
-        vy = 0.0;
-      } else {
-        const double scale = a.plate_dv / speed;
-        vx -= scale * vx;
-        vy -= scale * vy;
-      }
-      plate_x = f.mass * (vx - pred_x) / a.h;
-    }
-    b.vx[i] = vx;
-    b.vy[i] = vy;
-    mx[static_cast<std::size_t>(i - begin)] = f.mass * vx;
-    my[static_cast<std::size_t>(i - begin)] = f.mass * vy;
-    plate[static_cast<std::size_t>(i - begin)] = plate_x;
+    const auto at = static_cast<std::size_t>(i - begin);
+    plate[at] = scalar_kick<Plate>(b, i, f, a);
+    mx[at] = f.mass * b.vx[i];
+    my[at] = f.mass * b.vy[i];
   }
 }
 
@@ -275,17 +270,7 @@ void compare_sampled(long begin, long end, bool periodic_y) {
   va.plate_fx = Plate ? plate.data() : nullptr;
   va.sample_from = begin;
   const double got = sampled_kick_drift_avx512<Plate>(va, begin, end, 1);
-  std::uint64_t w, g;
-  std::memcpy(&w, &want, 8);
-  std::memcpy(&g, &got, 8);
-  EXPECT_EQ(w, g) << "largest v^2: " << want << " against " << got;
-  EXPECT_TRUE(same_bits(scalar.x, vector.x));
-  EXPECT_TRUE(same_bits(scalar.y, vector.y));
-  EXPECT_TRUE(same_bits(scalar.vx, vector.vx));
-  EXPECT_TRUE(same_bits(scalar.vy, vector.vy));
-  EXPECT_TRUE(same_bits(scalar.omega, vector.omega));
-  EXPECT_EQ(scalar.image_x, vector.image_x);
-  EXPECT_EQ(scalar.image_y, vector.image_y);
+  expect_same_kick_drift(scalar, vector, want, got);
   EXPECT_TRUE(same_bits(want_mx, mx)) << "m vx between the kicks";
   EXPECT_TRUE(same_bits(want_my, my)) << "m vy between the kicks";
   if (Plate) {
