@@ -188,6 +188,9 @@ out="$here/results/$(date -u +%Y-%m-%dT%H%MZ).md"
     echo "- 971k / 15k interleaved in one process (tests/bench/size_ratio.cpp): $("$root/build/tests/dragsim_size_ratio" \
       "$root/scenarios/bench/periodic_lammps.toml" "$pack" "$work/tile_64.data" $((210 * 64)) "${BENCH_SIZE_ROUNDS:-20}" 300 100 | tail -1)"
   fi
+  # How far the TLB reaches, with huge pages or not (the 971k step touches about 260 MB).
+  g++ -O2 "$here/tlb_reach.cpp" -o "$work/tlb_reach"
+  echo "- $(taskset -c 0 "$work/tlb_reach" 2>/dev/null || "$work/tlb_reach") (tests/bench/tlb_reach.cpp)"
   /usr/bin/python3 - "$lammps_ns" "$t1" "$t2" "$q" "$fr" "$work" "${thread_ratios[*]}" "${output_ratios[*]}" \
     "${efficiencies[*]:-}" "$cores" "$sizes" "${ceilings[*]:-}" <<'PY'
 import json, statistics, sys
