@@ -229,25 +229,11 @@ void ContactList::end_rebuild(const Bodies& bodies, std::span<SearchPart* const>
   decltype(new_spring_)().swap(new_spring_);
   decltype(new_touching_)().swap(new_touching_);
 
-  // Incidence lists. Pairs are visited in (first, second) order, so body b receives its
-  // partners below b first (as second) and then those above b (as first): ascending.
-  offsets.assign(n + 1, 0);
-  for (std::size_t k = 0; k < first.size(); ++k) {
-    ++offsets[first[k] + 1];
-    ++offsets[second[k] + 1];
-  }
-  for (std::uint32_t b = 0; b < n; ++b) offsets[b + 1] += offsets[b];
-  incident.resize(2 * first.size());
-  row_.assign(offsets.begin(), offsets.end() - 1);
-  for (std::uint32_t k = 0; k < first.size(); ++k) {
-    incident[row_[first[k]]++] = k << 1;
-    incident[row_[second[k]]++] = (k << 1) | 1u;
-  }
+  build_incidence(n);
 
-  // The cell list and the row scratch are not needed until the next rebuild either.
+  // The cell list is not needed until the next rebuild either.
   decltype(cell_start_)().swap(cell_start_);
   decltype(cell_bodies_)().swap(cell_bodies_);
-  decltype(row_)().swap(row_);
 
   n_at_build_ = n;
   x_at_build_ = bodies.x;
@@ -257,6 +243,24 @@ void ContactList::end_rebuild(const Bodies& bodies, std::span<SearchPart* const>
   ++rebuilds_;
   skin_ = building_.skin;
   max_grain_radius_ = building_.max_grain_radius;
+}
+
+// Incidence lists. Pairs are visited in (first, second) order, so body b receives its
+// partners below b first (as second) and then those above b (as first): ascending.
+void ContactList::build_incidence(std::size_t n) {
+  offsets.assign(n + 1, 0);
+  for (std::size_t k = 0; k < first.size(); ++k) {
+    ++offsets[first[k] + 1];
+    ++offsets[second[k] + 1];
+  }
+  for (std::size_t b = 0; b < n; ++b) offsets[b + 1] += offsets[b];
+  incident.resize(2 * first.size());
+  row_.assign(offsets.begin(), offsets.end() - 1);
+  for (std::uint32_t k = 0; k < first.size(); ++k) {
+    incident[row_[first[k]]++] = k << 1;
+    incident[row_[second[k]]++] = (k << 1) | 1u;
+  }
+  decltype(row_)().swap(row_);  // scratch, not needed until the next build
 }
 
 double ContactList::widest_skin(const Model& model) const {

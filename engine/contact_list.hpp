@@ -22,9 +22,13 @@ class ContactList {
   PageArray<std::uint8_t> touching;
 
   // Incidence: for body b, entries offsets[b] .. offsets[b+1] of `incident` hold
-  // (pair index << 1) | (b is the pair's second body), by ascending partner id.
+  // (pair index << 1) | (b is the pair's second body), by ascending partner id. (The
+  // engine may renumber the entries' pair indices as slots of its force buffers:
+  // Simulation's pair ring.)
   PageArray<std::uint32_t> offsets;
   PageArray<std::uint32_t> incident;
+  // (Re)builds offsets and incident, for n bodies, from the pairs.
+  void build_incidence(std::size_t n);
 
   // Rebuild from scratch with this skin, carrying each surviving pair's tangential spring over.
   void rebuild(const Bodies& bodies, const Model& model, bool has_tracer, double skin);

@@ -128,6 +128,8 @@ void Simulation::after_list_rebuild() {
   const std::size_t pairs = contacts_.size();
   pair_fxy_.assign(2 * pairs, 0.0);
   if (model_.frictional_grains()) pair_ft_.assign(pairs, 0.0);
+  ring_.slotted = false;  // the list's incidence is new
+  set_up_pair_ring();
 }
 
 }  // namespace dragsim

@@ -21,6 +21,11 @@ void pair_forces_scalar(const PairForceArgs& a, long begin, long end) {
     const double r2 = dx * dx + dy * dy;
     const std::uint8_t touching = r2 < reach * reach;
     if (!touching) {
+      if (a.zero_apart) {  // the slots were another pair's
+        a.fxy[2 * k] = 0.0;
+        a.fxy[2 * k + 1] = 0.0;
+        if (Friction) a.ft[k] = 0.0;
+      }
       // Most candidate pairs stay apart; their buffers already hold +0, so write only when
       // the pair has just parted (the force becomes exactly +0 and the spring forgets), or
       // to clear last step's change flag.

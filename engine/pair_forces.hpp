@@ -32,16 +32,24 @@ struct PairForceArgs {
   // where they come from DRAM (kPrefetchPairsFrom bodies and more), since in cache the
   // prefetches only cost.
   bool prefetch_pairs = false;
+  // Whether fxy and ft are slots that other pairs use too (Simulation's pair ring): then
+  // every pair apart writes its +0 at every step, instead of only as it parts.
+  bool zero_apart = false;
 };
 
 // From about this many bodies the step's arrays (some 250 B per body) outgrow this machine's
 // last-level cache: 61k grains cost what 15k do, 243k 6% more (tests/bench/profile.md).
 constexpr long kPrefetchPairsFrom = 131072;
+// From this many bodies one thread keeps its pair forces in a ring of slots that stays in
+// cache (Simulation's pair ring): there the forces' trips to DRAM cost more than the ring's
+// extra work (tests/bench/profile.md, 2026-12-25, sixth session).
+constexpr long kPairRingFrom = 131072;
 
 // Pairs [begin, end). Friction = false never reads or writes spring and ft.
 // Invariant both rely on: a pair that is apart holds +0 in spring, fxy and ft (set when it
 // parts, and at every list rebuild). The scalar loop leaves such pairs alone; the vector
-// loops rewrite them with +0 when they share a vector with a touching pair.
+// loops rewrite them with +0 when they share a vector with a touching pair. With
+// zero_apart, every loop writes the +0 of fxy and ft for every pair apart.
 template <bool Friction> void pair_forces_scalar(const PairForceArgs& a, long begin, long end);
 template <bool Friction> void pair_forces_avx2(const PairForceArgs& a, long begin, long end);
 template <bool Friction> void pair_forces_avx512(const PairForceArgs& a, long begin, long end);

@@ -65,7 +65,13 @@ void pair_forces_avx2(const PairForceArgs& a, long begin, long end) {
       // arithmetic is this loop's, so it finds the same pairs apart).
       std::uint32_t was;
       std::memcpy(&was, a.touching + k, 4);
-      if (was != 0) pair_forces_scalar<Friction>(a, k, k + 4);
+      if (was != 0) {
+        pair_forces_scalar<Friction>(a, k, k + 4);
+      } else if (a.zero_apart) {
+        _mm256_storeu_pd(a.fxy + 2 * k, _mm256_setzero_pd());
+        _mm256_storeu_pd(a.fxy + 2 * k + 4, _mm256_setzero_pd());
+        if (Friction) _mm256_storeu_pd(a.ft + k, _mm256_setzero_pd());
+      }
       continue;
     }
     // Lanes that are apart compute garbage and are masked to +0 at the end, which is what

@@ -116,7 +116,13 @@ void pair_forces_avx512(const PairForceArgs& a, long begin, long end) {
       // arithmetic is this loop's, so it finds the same pairs apart).
       std::uint64_t was;
       std::memcpy(&was, a.touching + k, 8);
-      if (was != 0) pair_forces_scalar<Friction>(a, k, k + 8);
+      if (was != 0) {
+        pair_forces_scalar<Friction>(a, k, k + 8);
+      } else if (a.zero_apart) {
+        _mm512_storeu_pd(a.fxy + 2 * k, _mm512_setzero_pd());
+        _mm512_storeu_pd(a.fxy + 2 * k + 8, _mm512_setzero_pd());
+        if (Friction) _mm512_storeu_pd(a.ft + k, _mm512_setzero_pd());
+      }
       continue;
     }
     // Lanes that are apart compute garbage and are set to +0 at the end, which is what the

@@ -226,18 +226,19 @@ void Simulation::add_external_force(std::uint32_t body, double fx, double fy) {
   bodies_.fy[body] += fy;
 }
 
-// The pair loop on pairs [begin, end).
-template <bool Friction>
-void Simulation::pair_forces(long begin, long end) {
-  if (begin >= end) return;
+PairForceArgs Simulation::pair_force_args() {
   const Bodies& b = bodies_;
-  PairForceArgs a{b.x.data(), b.y.data(), b.vx.data(), b.vy.data(), b.omega.data(), b.radius.data(),
-                  contacts_.first.data(), contacts_.second.data(), contacts_.tangential_spring.data(),
-                  contacts_.touching.data(), pair_fxy_.data(), pair_ft_.data(), contacts_.incident.data(),
-                  model_.normal_stiffness, model_.normal_damping, model_.tangential_stiffness,
-                  model_.tangential_damping, model_.grain_friction, model_.dt, model_.box_x, model_.box_y,
-                  model_.y_boundary == YBoundary::periodic, model_.clip_normal_force,
-                  static_cast<long>(b.size()), static_cast<long>(b.size()) >= prefetch_pairs_from_};
+  return PairForceArgs{b.x.data(), b.y.data(), b.vx.data(), b.vy.data(), b.omega.data(), b.radius.data(),
+                       contacts_.first.data(), contacts_.second.data(), contacts_.tangential_spring.data(),
+                       contacts_.touching.data(), pair_fxy_.data(), pair_ft_.data(), contacts_.incident.data(),
+                       model_.normal_stiffness, model_.normal_damping, model_.tangential_stiffness,
+                       model_.tangential_damping, model_.grain_friction, model_.dt, model_.box_x, model_.box_y,
+                       model_.y_boundary == YBoundary::periodic, model_.clip_normal_force,
+                       static_cast<long>(b.size()), static_cast<long>(b.size()) >= prefetch_pairs_from_};
+}
+
+template <bool Friction>
+void Simulation::run_pair_kernel(const PairForceArgs& a, long begin, long end) const {
   switch (kernel_) {
     case PairKernel::avx512: pair_forces_avx512<Friction>(a, begin, end); break;
     case PairKernel::avx2: pair_forces_avx2<Friction>(a, begin, end); break;
@@ -245,6 +246,36 @@ void Simulation::pair_forces(long begin, long end) {
   }
 }
 
+// The pair loop on pairs [begin, end) (with the pair ring on: none of its runs).
+template <bool Friction>
+void Simulation::pair_forces(long begin, long end) {
+  if (begin >= end) return;
+  const PairForceArgs a = pair_force_args();
+  if (!ring_.on) {
+    run_pair_kernel<Friction>(a, begin, end);
+    return;
+  }
+  // Into the ring: stretch by stretch that does not cross its end, with the pair arrays
+  // seen from the stretch's first pair, so that pair k lands in slot k & mask (and no
+  // pointer is formed outside an array).
+  for (long k = begin; k < end;) {
+    const long stop = std::min(end, (k | ring_.mask) + 1);
+    PairForceArgs s = a;
+    s.first += k;
+    s.second += k;
+    if (Friction) s.spring += k;
+    s.touching += k;
+    s.incident += 2 * k;
+    s.fxy = ring_.fxy.data() + 2 * (k & ring_.mask);
+    s.ft = Friction ? ring_.ft.data() + (k & ring_.mask) : nullptr;
+    s.zero_apart = true;
+    run_pair_kernel<Friction>(s, 0, stop - k);
+    k = stop;
+  }
+}
+
+template void Simulation::run_pair_kernel<true>(const PairForceArgs&, long, long) const;  // also pair_ring.cpp's
+template void Simulation::run_pair_kernel<false>(const PairForceArgs&, long, long) const;
 template void Simulation::pair_forces<true>(long, long);  // also called from headstart.cpp
 template void Simulation::pair_forces<false>(long, long);
 
@@ -328,8 +359,13 @@ bool Simulation::force_pass(AfterForces next, std::uint64_t pass) {
   const std::vector<std::pair<long, long>>* early = &none;
   long p, first = share.begin, last = share.end, listed_to = -1;
   long skip_until = -1;  // the first chunk's pairs below it were computed ahead (Headstart)
+  const bool ends_advance = next == AfterForces::half_kick || next == AfterForces::nothing;
   if (alone) {
     p = first_pair_of(share.begin);
+    if (ring_.on) {  // the runs first, as a team's early pairs: the chunks skip them
+      early = &ring_.runs;
+      for (std::size_t r = 0; r < ring_.runs.size(); ++r) ring_run_forces(r, friction);
+    }
   } else {
     const Share pairs = pair_share();
     early = &early_pairs(share, pairs);
@@ -357,7 +393,10 @@ bool Simulation::force_pass(AfterForces next, std::uint64_t pass) {
   double fastest = 0.0;
   for (long a = share.begin; a < share.end; a += pass_chunk_) {
     const long b = std::min(share.end, a + pass_chunk_);
+    const long chunk_pairs_from = p;
     pairs_below(b);
+    // The observables read the forces of the pass that ends an advance in pair order.
+    if (ring_.on && ends_advance) copy_ring_to_pair_buffers(chunk_pairs_from, p);
     if (!waited) {  // after the first chunk's pairs: the others' early pairs are long done
       wait_for_early_pairs(pass);
       waited = true;
@@ -456,8 +495,8 @@ template <bool Friction, bool Walls, bool Spins>
   const std::uint32_t* incident = contacts_.incident.data();
   const double ly = model_.box_y;
   // Plain pointers, loaded once: through the vectors, the loop reloaded them from memory.
-  const double* pair_fxy = pair_fxy_.data();
-  const double* pair_ft = pair_ft_.data();
+  const double* pair_fxy = ring_.on ? ring_.fxy.data() : pair_fxy_.data();
+  const double* pair_ft = ring_.on ? ring_.ft.data() : pair_ft_.data();
   const double* radius = b.radius.data();
   double* force_x = b.fx.data();
   double* force_y = b.fy.data();
@@ -754,6 +793,7 @@ void Simulation::set_threads(int threads) {
   headstarts_.resize(static_cast<std::size_t>(threads_));
   search_parts_.resize(static_cast<std::size_t>(threads_));
   search_failures_.resize(static_cast<std::size_t>(threads_));
+  set_up_pair_ring();
 }
 
 void Simulation::fix_thread_shares(const std::vector<long>& cuts, const std::vector<long>& pair_cuts) {
@@ -770,6 +810,7 @@ void Simulation::set_pass_chunk(long blocks) {
   if (blocks < 1) throw std::invalid_argument("a force pass chunk needs at least one block of bodies");
   // More than all the bodies is all the bodies (and keeps the chunk ends from overflowing).
   pass_chunk_ = std::min(blocks, sum_blocks(static_cast<long>(bodies_.size()))) * kSumBlock;
+  set_up_pair_ring();  // its slots follow the chunks
 }
 
 void Simulation::set_load_balancing(bool on) {

@@ -164,6 +164,11 @@ class Simulation {
   // many bodies on (default kPrefetchPairsFrom, where they come from DRAM). Never a change
   // of values: tests turn it on for small scenes to run that path.
   void set_pair_prefetch_from(long bodies) { prefetch_pairs_from_ = bodies; }
+  // One thread keeps the pair forces of a pass in a ring of slots that stays in cache
+  // (engine/pair_ring.cpp) from this many bodies on (default kPairRingFrom). Never a change
+  // of values: tests turn it on for small scenes to run that path.
+  void set_pair_ring_from(long bodies);
+  bool pair_ring_on() const { return ring_.on; }
   PairKernel pair_kernel() const { return kernel_; }
 
   const Model& model() const { return model_; }
@@ -235,6 +240,14 @@ class Simulation {
   // adaptive skin can be chosen from how far (otherwise run.skin).
   double list_skin(bool after_drift) const;
   void after_list_rebuild();
+  // The pair ring (engine/pair_ring.cpp).
+  PairForceArgs pair_force_args();
+  template <bool Friction>
+  void run_pair_kernel(const PairForceArgs& a, long begin, long end) const;
+  void set_up_pair_ring();
+  void ring_pair_forces(long begin, long end, bool friction);
+  void ring_run_forces(std::size_t run, bool friction);
+  void copy_ring_to_pair_buffers(long begin, long end);
   double largest_squared_drift(long begin, long end) const;
   // Body i's overlap with the nearer wall (negative when apart): largest_overlap() and
   // health() must compare the same value.
@@ -375,6 +388,24 @@ class Simulation {
   long pass_chunk_ = kDefaultPassChunkBlocks * kSumBlock;
   PairKernel kernel_ = resolve_pair_kernel(PairKernel::automatic);
   long prefetch_pairs_from_ = kPrefetchPairsFrom;
+  // The pair ring: on one thread, at kPairRingFrom bodies and more, the pair loop writes
+  // pair k's force and f_t not to pair_fxy_ and pair_ft_ but to slot k & mask of a ring that
+  // holds two pass chunks' pairs, so the gather finds them in cache and they never go to
+  // DRAM and back (at 971k grains, 48 B per pair each step). The pairs whose force is read
+  // past the next chunk (the seam's, some of the tracer's) are `runs`, computed first each
+  // pass into slots of their own past the ring. The incidence's entries then hold slots,
+  // not pair indices. A pass that ends an advance also copies every force to pair_fxy_ and
+  // pair_ft_, which the observables read.
+  struct PairRing {
+    bool on = false;
+    bool slotted = false;  // contacts_.incident holds slots
+    long mask = 0;
+    std::vector<std::pair<long, long>> runs;
+    std::vector<long> run_slot;  // each run's first slot
+    PageArray<double> fxy, ft;
+  };
+  PairRing ring_;
+  long pair_ring_from_ = kPairRingFrom;
   long step_ = 0;
   ContactList contacts_;
   // Per block of kSumBlock bodies, and one more for the end: the index of its first body's

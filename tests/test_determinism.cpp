@@ -292,6 +292,78 @@ TEST(Determinism, VectorPairLoopIsBitwiseTheScalarLoop) {
   }
 }
 
+// The pair ring (engine/pair_ring.cpp) moves where one thread keeps its pair forces during a
+// pass, never a value. It is on from 131072 bodies; here it is turned on for the CI scenes,
+// with chunks of one and three blocks (so that some pairs' second bodies lie past the next
+// chunk, the ring's runs, and the ring wraps many times a pass), list rebuilds every few
+// dozen steps, advances of several steps (whose last pass copies the forces out for the
+// observables) and single steps, every kernel; then the engine leaves the ring (two
+// threads) and must go on as the other. It fails when a run pair's force is taken from the
+// ring, or a pair apart keeps another pair's force in its slot.
+TEST(Determinism, PairRingIsBitwiseThePairBuffers) {
+  std::vector<PairKernel> kernels = vector_kernels();
+  kernels.push_back(PairKernel::scalar);
+  for (const CiScene& scene : ci_scenes())
+    for (const PairKernel kernel : kernels) {
+      const std::string name = std::string(scene.name) + " (" + pair_kernel_name(kernel) + ")";
+      const Scenario s = rebuilding_scenario(scene);
+      const SceneSetup setup = build_scene(s, "");
+      Simulation buffers(s.model(), setup.bodies, setup.has_tracer, 1);
+      Simulation ring(s.model(), setup.bodies, setup.has_tracer, 1);
+      for (Simulation* sim : {&buffers, &ring}) {
+        sim->set_pair_kernel(kernel);
+        sim->list_contact_changes(true);
+      }
+      buffers.set_pair_ring_from(1L << 40);
+      ASSERT_FALSE(buffers.pair_ring_on());
+      ring.set_pass_chunk(1);
+      ring.set_pair_ring_from(0);
+      ASSERT_TRUE(ring.pair_ring_on()) << name;
+      const long rebuilds = ring.contacts().rebuild_count();
+      std::vector<ContactChange> a, b;
+      std::vector<ChainContact> ca, cb;
+      std::vector<WallContact> wa, wb;
+      auto same_now = [&](const std::string& when) {
+        EXPECT_EQ(buffers.state_digest(), ring.state_digest()) << name << ", " << when;
+        buffers.force_chain(ca);
+        ring.force_chain(cb);
+        ASSERT_EQ(ca.size(), cb.size()) << name << ", " << when;
+        for (std::size_t e = 0; e < ca.size(); ++e) {
+          ASSERT_EQ(ca[e].normal_force, cb[e].normal_force) << name << ", " << when;
+          ASSERT_EQ(ca[e].tangential_force, cb[e].tangential_force) << name << ", " << when;
+        }
+        buffers.wall_contacts(wa);
+        ring.wall_contacts(wb);
+        ASSERT_EQ(wa.size(), wb.size()) << name << ", " << when;
+        for (std::size_t e = 0; e < wa.size(); ++e) {
+          ASSERT_EQ(wa[e].normal_force, wb[e].normal_force) << name << ", " << when;
+          ASSERT_EQ(wa[e].tangential_force, wb[e].tangential_force) << name << ", " << when;
+        }
+      };
+      for (int k = 1; k <= 150; ++k) {
+        if (k == 75) {
+          ring.set_pass_chunk(3);  // the slots follow the chunks
+          ASSERT_TRUE(ring.pair_ring_on());
+        }
+        const long steps = k % 3 == 0 ? 1 : 13;
+        buffers.advance(steps, StepEnd::complete, 1);
+        ring.advance(steps, StepEnd::complete, 1);
+        buffers.contact_changes(a);
+        ring.contact_changes(b);
+        ASSERT_TRUE(same_changes(a, b)) << name << ", advance " << k;
+        same_now("advance " + std::to_string(k));
+      }
+      EXPECT_GT(ring.contacts().rebuild_count(), rebuilds + 2) << name << ": the list must be rebuilt";
+      ring.set_threads(2);  // a team has no ring: the incidence must hold pair indices again
+      ASSERT_FALSE(ring.pair_ring_on());
+      for (int k = 1; k <= 5; ++k) {
+        buffers.advance(7, StepEnd::complete);
+        ring.advance(7, StepEnd::complete);
+      }
+      same_now("after leaving the ring");
+    }
+}
+
 namespace {
 // A hand-built scene (no tracer) stepped with the scalar loops and with `kernel`, one thread
 // each: it must start with at least `touching` touching pairs, and the digests must agree at

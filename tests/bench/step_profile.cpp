@@ -3,8 +3,9 @@
 // that a kernel change can be timed and checked for identical bits in one run.
 // DRAGSIM_BALANCE=0 keeps the threads' shares equal (no load balancing); DRAGSIM_PASS_CHUNK
 // sets the force pass's chunk in blocks of 64 bodies (Simulation::set_pass_chunk);
-// DRAGSIM_PREFETCH_FROM=bodies moves the pair loop's prefetch threshold (kPrefetchPairsFrom).
-//   [DRAGSIM_PAIR_KERNEL=scalar|avx2|avx512] [DRAGSIM_BALANCE=0] [DRAGSIM_PASS_CHUNK=blocks] [DRAGSIM_PREFETCH_FROM=bodies] dragsim_step_profile SCENARIO.toml [INITIAL|-] [steps] [threads]
+// DRAGSIM_PREFETCH_FROM=bodies moves the pair loop's prefetch threshold (kPrefetchPairsFrom),
+// DRAGSIM_RING_FROM=bodies the pair ring's (kPairRingFrom).
+//   [DRAGSIM_PAIR_KERNEL=scalar|avx2|avx512] [DRAGSIM_BALANCE=0] [DRAGSIM_PASS_CHUNK=blocks] [DRAGSIM_PREFETCH_FROM=bodies] [DRAGSIM_RING_FROM=bodies] dragsim_step_profile SCENARIO.toml [INITIAL|-] [steps] [threads]
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
@@ -35,6 +36,7 @@ int main(int argc, char** argv) {
   if (balance && std::string(balance) == "0") sim.set_load_balancing(false);
   if (const char* chunk = std::getenv("DRAGSIM_PASS_CHUNK")) sim.set_pass_chunk(std::atol(chunk));
   if (const char* from = std::getenv("DRAGSIM_PREFETCH_FROM")) sim.set_pair_prefetch_from(std::atol(from));
+  if (const char* from = std::getenv("DRAGSIM_RING_FROM")) sim.set_pair_ring_from(std::atol(from));
   sim.run(100);  // warm caches and the first rebuilds
   const long rebuilds0 = sim.contacts().rebuild_count();
   const auto t0 = std::chrono::steady_clock::now();
