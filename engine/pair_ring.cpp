@@ -36,21 +36,21 @@ void Simulation::set_up_pair_ring() {
   }
   const std::uint32_t* first = contacts_.first.data();
   const std::uint32_t* second = contacts_.second.data();
-  const long pairs = static_cast<long>(contacts_.size());
-  // The runs: pairs whose second body lies past the chunk after their first body's (so
-  // the gather of the second reads them after the ring has moved on), joined where closer
-  // than 64 pairs (the vector loop likes long runs), as the team's early runs are.
+  // The runs: pairs whose second body lies past the chunk after their first body's (so the
+  // gather of the second reads them after the ring has moved on), joined where closer than
+  // 64 pairs (the vector loop likes long runs), as a team's early runs are. And the ring's
+  // size: it holds the pairs of any two chunks in a row.
   constexpr long kRunGap = 64;
-  for (long k = 0; k < pairs; ++k) {
-    if (second[k] / pass_chunk_ <= first[k] / pass_chunk_ + 1) continue;
-    if (!ring_.runs.empty() && k - ring_.runs.back().second < kRunGap) ring_.runs.back().second = k + 1;
-    else ring_.runs.emplace_back(k, k + 1);
-  }
-  // The ring holds the pairs of any two chunks in a row (their first pairs' distance).
   long widest = 8;
   for (long a = 0; a < n; a += pass_chunk_) {
-    const long from = first_pair_of(a), to = first_pair_of(std::min(n, a + 2 * pass_chunk_), from);
-    widest = std::max(widest, to - from);
+    const long from = first_pair_of(a), to = first_pair_of(std::min(n, a + pass_chunk_), from);
+    widest = std::max(widest, first_pair_of(std::min(n, a + 2 * pass_chunk_), to) - from);
+    const auto past = static_cast<std::uint32_t>(std::min(n, a + 2 * pass_chunk_));
+    for (long k = from; k < to; ++k) {
+      if (second[k] < past) continue;
+      if (!ring_.runs.empty() && k - ring_.runs.back().second < kRunGap) ring_.runs.back().second = k + 1;
+      else ring_.runs.emplace_back(k, k + 1);
+    }
   }
   long size = 1;
   while (size < widest) size *= 2;
@@ -63,13 +63,24 @@ void Simulation::set_up_pair_ring() {
   ring_.fxy.assign(2 * static_cast<std::size_t>(slot), 0.0);
   if (model_.frictional_grains()) ring_.ft.assign(static_cast<std::size_t>(slot), 0.0);
   else ring_.ft = {};
-  // The gather reads the slots: the incidence's pair indices become slot numbers.
-  std::vector<std::uint32_t> slot_of(static_cast<std::size_t>(pairs));
-  for (long k = 0; k < pairs; ++k) slot_of[static_cast<std::size_t>(k)] = static_cast<std::uint32_t>(k & ring_.mask);
+  // The gather reads the slots: each incidence entry's pair index becomes its slot. The
+  // runs' pairs are few: their entries are found among their two bodies' entries first,
+  // then every entry takes k & mask, then the runs' entries their own slots.
+  const std::uint32_t* offsets = contacts_.offsets.data();
+  std::uint32_t* incident = contacts_.incident.data();
+  std::vector<std::pair<std::uint32_t, std::uint32_t>> run_entries;  // (entry, its value)
   for (std::size_t r = 0; r < ring_.runs.size(); ++r)
-    for (long k = ring_.runs[r].first; k < ring_.runs[r].second; ++k)
-      slot_of[static_cast<std::size_t>(k)] = static_cast<std::uint32_t>(ring_.run_slot[r] + (k - ring_.runs[r].first));
-  for (std::uint32_t& e : contacts_.incident) e = (slot_of[e >> 1] << 1) | (e & 1u);
+    for (long k = ring_.runs[r].first; k < ring_.runs[r].second; ++k) {
+      const auto value = static_cast<std::uint32_t>(ring_.run_slot[r] + (k - ring_.runs[r].first)) << 1;
+      for (const std::uint32_t body : {first[k], second[k]}) {
+        const std::uint32_t sign = body == first[k] ? 0u : 1u;
+        for (std::uint32_t e = offsets[body]; e < offsets[body + 1]; ++e)
+          if (incident[e] == ((static_cast<std::uint32_t>(k) << 1) | sign)) run_entries.emplace_back(e, value | sign);
+      }
+    }
+  const auto keep = static_cast<std::uint32_t>((ring_.mask << 1) | 1);  // (k & mask) << 1, and the sign
+  for (std::size_t e = 0; e < contacts_.incident.size(); ++e) incident[e] &= keep;
+  for (const auto& [e, value] : run_entries) incident[e] = value;
   ring_.slotted = true;
 }
 
