@@ -84,18 +84,25 @@ void Simulation::set_up_pair_ring() {
   ring_.slotted = true;
 }
 
+// The pair loop's arguments for pairs from `from` on, seen from it (their pair k is the
+// loop's k - from, so that no pointer is formed outside an array), with their forces to
+// slots `slot` on.
+PairForceArgs Simulation::ring_args(PairForceArgs a, long from, long slot, bool friction) {
+  a.first += from;
+  a.second += from;
+  if (friction) a.spring += from;
+  a.touching += from;
+  a.incident += 2 * from;
+  a.fxy = ring_.fxy.data() + 2 * slot;
+  a.ft = friction ? ring_.ft.data() + slot : nullptr;
+  a.zero_apart = true;
+  return a;
+}
+
 // Run `run`'s pairs, into their own slots past the ring.
 void Simulation::ring_run_forces(std::size_t run, bool friction) {
   const auto [begin, end] = ring_.runs[run];
-  PairForceArgs a = pair_force_args();
-  a.first += begin;
-  a.second += begin;
-  if (friction) a.spring += begin;
-  a.touching += begin;
-  a.incident += 2 * begin;
-  a.fxy = ring_.fxy.data() + 2 * ring_.run_slot[run];
-  a.ft = friction ? ring_.ft.data() + ring_.run_slot[run] : nullptr;
-  a.zero_apart = true;
+  const PairForceArgs a = ring_args(pair_force_args(), begin, ring_.run_slot[static_cast<std::size_t>(run)], friction);
   if (friction) run_pair_kernel<true>(a, 0, end - begin);
   else run_pair_kernel<false>(a, 0, end - begin);
 }

@@ -260,16 +260,7 @@ void Simulation::pair_forces(long begin, long end) {
   // pointer is formed outside an array).
   for (long k = begin; k < end;) {
     const long stop = std::min(end, (k | ring_.mask) + 1);
-    PairForceArgs s = a;
-    s.first += k;
-    s.second += k;
-    if (Friction) s.spring += k;
-    s.touching += k;
-    s.incident += 2 * k;
-    s.fxy = ring_.fxy.data() + 2 * (k & ring_.mask);
-    s.ft = Friction ? ring_.ft.data() + (k & ring_.mask) : nullptr;
-    s.zero_apart = true;
-    run_pair_kernel<Friction>(s, 0, stop - k);
+    run_pair_kernel<Friction>(ring_args(a, k, k & ring_.mask, Friction), 0, stop - k);
     k = stop;
   }
 }

@@ -245,7 +245,7 @@ class Simulation {
   template <bool Friction>
   void run_pair_kernel(const PairForceArgs& a, long begin, long end) const;
   void set_up_pair_ring();
-  void ring_pair_forces(long begin, long end, bool friction);
+  PairForceArgs ring_args(PairForceArgs a, long from, long slot, bool friction);
   void ring_run_forces(std::size_t run, bool friction);
   void copy_ring_to_pair_buffers(long begin, long end);
   double largest_squared_drift(long begin, long end) const;
