@@ -247,20 +247,29 @@ void ContactList::end_rebuild(const Bodies& bodies, std::span<SearchPart* const>
 
 // Incidence lists. Pairs are visited in (first, second) order, so body b receives its
 // partners below b first (as second) and then those above b (as first): ascending.
-void ContactList::build_incidence(std::size_t n) {
-  offsets.assign(n + 1, 0);
+// `aside`: built in new arrays and swapped in, so that a throw leaves the old lists (at the
+// cost of both at once); otherwise in place, as a list build does.
+void ContactList::build_incidence(std::size_t n, bool aside) {
+  PageArray<std::uint32_t> new_offsets, new_incident;
+  PageArray<std::uint32_t>& o = aside ? new_offsets : offsets;
+  PageArray<std::uint32_t>& in = aside ? new_incident : incident;
+  o.assign(n + 1, 0);
   for (std::size_t k = 0; k < first.size(); ++k) {
-    ++offsets[first[k] + 1];
-    ++offsets[second[k] + 1];
+    ++o[first[k] + 1];
+    ++o[second[k] + 1];
   }
-  for (std::size_t b = 0; b < n; ++b) offsets[b + 1] += offsets[b];
-  incident.resize(2 * first.size());
-  row_.assign(offsets.begin(), offsets.end() - 1);
+  for (std::size_t b = 0; b < n; ++b) o[b + 1] += o[b];
+  in.resize(2 * first.size());
+  row_.assign(o.begin(), o.end() - 1);
   for (std::uint32_t k = 0; k < first.size(); ++k) {
-    incident[row_[first[k]]++] = k << 1;
-    incident[row_[second[k]]++] = (k << 1) | 1u;
+    in[row_[first[k]]++] = k << 1;
+    in[row_[second[k]]++] = (k << 1) | 1u;
   }
   decltype(row_)().swap(row_);  // scratch, not needed until the next build
+  if (aside) {
+    offsets.swap(new_offsets);
+    incident.swap(new_incident);
+  }
 }
 
 double ContactList::widest_skin(const Model& model) const {

@@ -27,8 +27,9 @@ class ContactList {
   // Simulation's pair ring.)
   PageArray<std::uint32_t> offsets;
   PageArray<std::uint32_t> incident;
-  // (Re)builds offsets and incident, for n bodies, from the pairs.
-  void build_incidence(std::size_t n);
+  // (Re)builds offsets and incident, for n bodies, from the pairs; `aside`: so that a throw
+  // leaves them as they were (both at once for a while).
+  void build_incidence(std::size_t n, bool aside = false);
 
   // Rebuild from scratch with this skin, carrying each surviving pair's tangential spring over.
   void rebuild(const Bodies& bodies, const Model& model, bool has_tracer, double skin);

@@ -80,25 +80,22 @@ void Simulation::wall_contacts(std::vector<WallContact>& out) const {
   if (!model_.has_walls()) return;
   const std::uint32_t* offsets = contacts_.offsets.data();
   const std::uint32_t* incident = contacts_.incident.data();
-  // With the pair ring on, the incidence holds slots, not pairs: the same sums by a walk
-  // over the pairs (in pair order each body meets its partners by ascending id).
-  std::vector<double> walk_x, walk_y;
-  if (ring_.slotted) {
-    walk_x.assign(bodies_.size(), 0.0);
-    walk_y.assign(bodies_.size(), 0.0);
-    for (std::size_t k = 0; k < contacts_.size(); ++k) {
-      const std::uint32_t i = contacts_.first[k], j = contacts_.second[k];
-      walk_x[i] = walk_x[i] + kPairSign[0] * pair_fxy_[2 * k];
-      walk_y[i] = walk_y[i] + kPairSign[0] * pair_fxy_[2 * k + 1];
-      walk_x[j] = walk_x[j] + kPairSign[1] * pair_fxy_[2 * k];
-      walk_y[j] = walk_y[j] + kPairSign[1] * pair_fxy_[2 * k + 1];
+  // With the pair ring on, the incidence holds slots, not pairs: each slot read back as its
+  // pair, and the same sum (x and y lane by lane as in sum_pair_forces).
+  auto ring_sum = [&](std::uint32_t i) {
+    PairSum sum;
+    for (std::uint32_t e = offsets[i]; e < offsets[i + 1]; ++e) {
+      const long k = ring_pair_of(i, incident[e] >> 1);
+      const double sign = kPairSign[incident[e] & 1u];
+      sum.fx += sign * pair_fxy_[2 * static_cast<std::size_t>(k)];
+      sum.fy += sign * pair_fxy_[2 * static_cast<std::size_t>(k) + 1];
     }
-  }
+    return sum;
+  };
   for (std::uint32_t i = 0; i < wall_touching_.size(); ++i) {
     const std::uint8_t touching = wall_touching_[i] & 3u;
     if (touching == 0) continue;
-    const PairSum pairs = ring_.slotted ? PairSum{walk_x[i], walk_y[i], 0.0}
-                                        : sum_pair_forces<false>(offsets, incident, pair_fxy_.data(), nullptr, i);
+    const PairSum pairs = ring_.slotted ? ring_sum(i) : sum_pair_forces<false>(offsets, incident, pair_fxy_.data(), nullptr, i);
     const double fx = pairs.fx, fy = pairs.fy;  // the gather's pair sum
     double ex = 0.0, ey = 0.0;
     for (const ExternalForce& f : external_)

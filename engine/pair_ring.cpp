@@ -19,21 +19,20 @@ void Simulation::set_pair_ring_from(long bodies) {
 }
 
 // Decides whether the ring is on, and lays out its slots for the present list, chunk and
-// thread count: called after every list build and when either of the others changes.
+// thread count: called after every list build and when either of the others changes. A
+// throw (of an allocation) leaves the ring off and the incidence holding pair indices.
 void Simulation::set_up_pair_ring() {
   const long n = static_cast<long>(bodies_.size());
   if (ring_.slotted) {  // back to pair indices before anything else reads them
-    contacts_.build_incidence(static_cast<std::size_t>(n));
+    contacts_.build_incidence(static_cast<std::size_t>(n), true);
     ring_.slotted = false;
   }
-  ring_.on = threads_ == 1 && n >= pair_ring_from_ && contacts_.size() > 0;
-  ring_.runs.clear();
-  ring_.run_slot.clear();
-  if (!ring_.on) {
-    ring_.fxy = {};
-    ring_.ft = {};
+  ring_.on = false;
+  if (!(threads_ == 1 && n >= pair_ring_from_ && contacts_.size() > 0)) {
+    ring_ = PairRing{};
     return;
   }
+  PairRing ring;  // built aside; moved in when nothing more can throw
   const std::uint32_t* first = contacts_.first.data();
   const std::uint32_t* second = contacts_.second.data();
   // The runs: pairs whose second body lies past the chunk after their first body's (so the
@@ -48,40 +47,57 @@ void Simulation::set_up_pair_ring() {
     const auto past = static_cast<std::uint32_t>(std::min(n, a + 2 * pass_chunk_));
     for (long k = from; k < to; ++k) {
       if (second[k] < past) continue;
-      if (!ring_.runs.empty() && k - ring_.runs.back().second < kRunGap) ring_.runs.back().second = k + 1;
-      else ring_.runs.emplace_back(k, k + 1);
+      if (!ring.runs.empty() && k - ring.runs.back().second < kRunGap) ring.runs.back().second = k + 1;
+      else ring.runs.emplace_back(k, k + 1);
     }
   }
   long size = 1;
   while (size < widest) size *= 2;
-  ring_.mask = size - 1;
+  ring.mask = size - 1;
   long slot = size;
-  for (const auto& [begin, end] : ring_.runs) {
-    ring_.run_slot.push_back(slot);
+  for (const auto& [begin, end] : ring.runs) {
+    ring.run_slot.push_back(slot);
     slot += end - begin;
   }
-  ring_.fxy.assign(2 * static_cast<std::size_t>(slot), 0.0);
-  if (model_.frictional_grains()) ring_.ft.assign(static_cast<std::size_t>(slot), 0.0);
-  else ring_.ft = {};
+  ring.fxy.assign(2 * static_cast<std::size_t>(slot), 0.0);
+  if (model_.frictional_grains()) ring.ft.assign(static_cast<std::size_t>(slot), 0.0);
   // The gather reads the slots: each incidence entry's pair index becomes its slot. The
   // runs' pairs are few: their entries are found among their two bodies' entries first,
   // then every entry takes k & mask, then the runs' entries their own slots.
   const std::uint32_t* offsets = contacts_.offsets.data();
   std::uint32_t* incident = contacts_.incident.data();
   std::vector<std::pair<std::uint32_t, std::uint32_t>> run_entries;  // (entry, its value)
-  for (std::size_t r = 0; r < ring_.runs.size(); ++r)
-    for (long k = ring_.runs[r].first; k < ring_.runs[r].second; ++k) {
-      const auto value = static_cast<std::uint32_t>(ring_.run_slot[r] + (k - ring_.runs[r].first)) << 1;
-      for (const std::uint32_t body : {first[k], second[k]}) {
-        const std::uint32_t sign = body == first[k] ? 0u : 1u;
+  for (std::size_t r = 0; r < ring.runs.size(); ++r)
+    for (long k = ring.runs[r].first; k < ring.runs[r].second; ++k) {
+      const auto value = static_cast<std::uint32_t>(ring.run_slot[r] + (k - ring.runs[r].first)) << 1;
+      for (const std::uint32_t sign : {0u, 1u}) {
+        const std::uint32_t body = sign == 0u ? first[k] : second[k];
         for (std::uint32_t e = offsets[body]; e < offsets[body + 1]; ++e)
           if (incident[e] == ((static_cast<std::uint32_t>(k) << 1) | sign)) run_entries.emplace_back(e, value | sign);
       }
     }
-  const auto keep = static_cast<std::uint32_t>((ring_.mask << 1) | 1);  // (k & mask) << 1, and the sign
+  // Nothing below throws.
+  const auto keep = static_cast<std::uint32_t>((ring.mask << 1) | 1);  // (k & mask) << 1, and the sign
   for (std::size_t e = 0; e < contacts_.incident.size(); ++e) incident[e] &= keep;
   for (const auto& [e, value] : run_entries) incident[e] = value;
-  ring_.slotted = true;
+  ring.on = ring.slotted = true;
+  ring_ = std::move(ring);
+}
+
+// Pair k of a near slot of body `body`'s incidence (the inverse of the slots, for the
+// observables): the pairs of a body that are not a run's lie among the pairs of its chunk
+// and the one before, fewer than the ring's slots, so one k below the first pair past
+// `body`'s own has that slot.
+long Simulation::ring_pair_of(std::uint32_t body, std::uint32_t slot) const {
+  const long size = ring_.mask + 1;
+  if (slot >= static_cast<std::uint32_t>(size)) {
+    const auto r = static_cast<std::size_t>(
+        std::upper_bound(ring_.run_slot.begin(), ring_.run_slot.end(), static_cast<long>(slot)) - ring_.run_slot.begin() - 1);
+    return ring_.runs[r].first + (static_cast<long>(slot) - ring_.run_slot[r]);
+  }
+  const long past = first_pair_of(static_cast<long>(body) + 1);
+  const long low = past - size;  // k in [low, past) with k & mask == slot
+  return low + ((static_cast<long>(slot) - low) & ring_.mask);
 }
 
 // The pair loop's arguments for pairs from `from` on, seen from it (their pair k is the

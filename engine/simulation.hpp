@@ -169,6 +169,8 @@ class Simulation {
   // of values: tests turn it on for small scenes to run that path.
   void set_pair_ring_from(long bodies);
   bool pair_ring_on() const { return ring_.on; }
+  long pair_ring_slots() const { return ring_.on ? ring_.mask + 1 : 0; }  // the ring's, not its runs'
+  std::size_t pair_ring_runs() const { return ring_.runs.size(); }
   PairKernel pair_kernel() const { return kernel_; }
 
   const Model& model() const { return model_; }
@@ -246,6 +248,7 @@ class Simulation {
   void run_pair_kernel(const PairForceArgs& a, long begin, long end) const;
   void set_up_pair_ring();
   PairForceArgs ring_args(PairForceArgs a, long from, long slot, bool friction);
+  long ring_pair_of(std::uint32_t body, std::uint32_t slot) const;
   void ring_run_forces(std::size_t run, bool friction);
   void copy_ring_to_pair_buffers(long begin, long end);
   double largest_squared_drift(long begin, long end) const;

@@ -340,27 +340,44 @@ TEST(Determinism, PairRingIsBitwiseThePairBuffers) {
           ASSERT_EQ(wa[e].tangential_force, wb[e].tangential_force) << name << ", " << when;
         }
       };
-      for (int k = 1; k <= 150; ++k) {
-        if (k == 75) {
+      ASSERT_GT(ring.pair_ring_runs(), 0u) << name;
+      ASSERT_LT(ring.pair_ring_slots(), static_cast<long>(ring.contacts().size()) / 2) << name << ": the ring must wrap";
+      // Advances that end with their kick pending (a last pass of forces alone) and
+      // complete ones, sampled or not, and single steps.
+      auto advance_both = [&](long steps, StepEnd end, long sample_every) {
+        buffers.advance(steps, end, sample_every);
+        ring.advance(steps, end, sample_every);
+        buffers.contact_changes(a);
+        ring.contact_changes(b);
+        return same_changes(a, b);
+      };
+      for (int k = 1; k <= 100; ++k) {
+        if (k == 50) {
           ring.set_pass_chunk(3);  // the slots follow the chunks
           ASSERT_TRUE(ring.pair_ring_on());
         }
-        const long steps = k % 3 == 0 ? 1 : 13;
-        buffers.advance(steps, StepEnd::complete, 1);
-        ring.advance(steps, StepEnd::complete, 1);
-        buffers.contact_changes(a);
-        ring.contact_changes(b);
-        ASSERT_TRUE(same_changes(a, b)) << name << ", advance " << k;
-        same_now("advance " + std::to_string(k));
+        const std::string when = "advance " + std::to_string(k);
+        if (k % 4 == 0) {
+          ASSERT_TRUE(advance_both(1, StepEnd::complete, 1)) << name << ", " << when;
+        } else if (k % 4 == 2) {  // the forces read after a pass of forces alone
+          ASSERT_TRUE(advance_both(7, StepEnd::kick_pending, 0)) << name << ", " << when;
+          buffers.complete_kick();
+          ring.complete_kick();
+        } else {
+          ASSERT_TRUE(advance_both(7, StepEnd::kick_pending, 0)) << name << ", " << when;
+          ASSERT_TRUE(advance_both(6, StepEnd::complete, k % 2)) << name << ", " << when;
+        }
+        same_now(when);
       }
       EXPECT_GT(ring.contacts().rebuild_count(), rebuilds + 2) << name << ": the list must be rebuilt";
       ring.set_threads(2);  // a team has no ring: the incidence must hold pair indices again
       ASSERT_FALSE(ring.pair_ring_on());
-      for (int k = 1; k <= 5; ++k) {
-        buffers.advance(7, StepEnd::complete);
-        ring.advance(7, StepEnd::complete);
-      }
+      for (int k = 1; k <= 5; ++k) ASSERT_TRUE(advance_both(7, StepEnd::complete, 0)) << name;
       same_now("after leaving the ring");
+      ring.set_threads(1);  // and back
+      ASSERT_TRUE(ring.pair_ring_on());
+      for (int k = 1; k <= 5; ++k) ASSERT_TRUE(advance_both(7, StepEnd::complete, 0)) << name;
+      same_now("back in the ring");
     }
 }
 
