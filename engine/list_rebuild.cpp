@@ -128,7 +128,7 @@ void Simulation::after_list_rebuild() {
   const std::size_t pairs = contacts_.size();
   pair_fxy_.assign(2 * pairs, 0.0);
   if (model_.frictional_grains()) pair_ft_.assign(pairs, 0.0);
-  ring_.slotted = false;  // the list's incidence is new
+  ring_ = PairRing{};  // the new list's incidence holds pair indices: the old ring is gone
   set_up_pair_ring();
 }
 

@@ -95,7 +95,7 @@ void Simulation::wall_contacts(std::vector<WallContact>& out) const {
   for (std::uint32_t i = 0; i < wall_touching_.size(); ++i) {
     const std::uint8_t touching = wall_touching_[i] & 3u;
     if (touching == 0) continue;
-    const PairSum pairs = ring_.slotted ? ring_sum(i) : sum_pair_forces<false>(offsets, incident, pair_fxy_.data(), nullptr, i);
+    const PairSum pairs = ring_.on ? ring_sum(i) : sum_pair_forces<false>(offsets, incident, pair_fxy_.data(), nullptr, i);
     const double fx = pairs.fx, fy = pairs.fy;  // the gather's pair sum
     double ex = 0.0, ey = 0.0;
     for (const ExternalForce& f : external_)

@@ -20,18 +20,14 @@ void Simulation::set_pair_ring_from(long bodies) {
 
 // Decides whether the ring is on, and lays out its slots for the present list, chunk and
 // thread count: called after every list build and when either of the others changes. A
-// throw (of an allocation) leaves the ring off and the incidence holding pair indices.
+// throw (of an allocation) leaves the ring off and the incidence holding pair indices, or
+// (from its rebuild to pair indices) the ring as it was.
 void Simulation::set_up_pair_ring() {
   const long n = static_cast<long>(bodies_.size());
-  if (ring_.slotted) {  // back to pair indices before anything else reads them
-    contacts_.build_incidence(static_cast<std::size_t>(n), true);
-    ring_.slotted = false;
-  }
-  ring_.on = false;
-  if (!(threads_ == 1 && n >= pair_ring_from_ && contacts_.size() > 0)) {
-    ring_ = PairRing{};
-    return;
-  }
+  // Back to pair indices before anything else reads them (a throw leaves the ring as it was).
+  if (ring_.on) contacts_.build_incidence(static_cast<std::size_t>(n), true);
+  ring_ = PairRing{};
+  if (!(threads_ == 1 && n >= pair_ring_from_ && contacts_.size() > 0)) return;
   PairRing ring;  // built aside; moved in when nothing more can throw
   const std::uint32_t* first = contacts_.first.data();
   const std::uint32_t* second = contacts_.second.data();
@@ -80,7 +76,7 @@ void Simulation::set_up_pair_ring() {
   const auto keep = static_cast<std::uint32_t>((ring.mask << 1) | 1);  // (k & mask) << 1, and the sign
   for (std::size_t e = 0; e < contacts_.incident.size(); ++e) incident[e] &= keep;
   for (const auto& [e, value] : run_entries) incident[e] = value;
-  ring.on = ring.slotted = true;
+  ring.on = true;
   ring_ = std::move(ring);
 }
 

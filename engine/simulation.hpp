@@ -242,10 +242,11 @@ class Simulation {
   // adaptive skin can be chosen from how far (otherwise run.skin).
   double list_skin(bool after_drift) const;
   void after_list_rebuild();
-  // The pair ring (engine/pair_ring.cpp).
+  // The pair loop's arguments for the whole list, and the chosen kernel on them.
   PairForceArgs pair_force_args();
   template <bool Friction>
   void run_pair_kernel(const PairForceArgs& a, long begin, long end) const;
+  // The pair ring (engine/pair_ring.cpp).
   void set_up_pair_ring();
   PairForceArgs ring_args(PairForceArgs a, long from, long slot, bool friction);
   long ring_pair_of(std::uint32_t body, std::uint32_t slot) const;
@@ -400,8 +401,7 @@ class Simulation {
   // not pair indices. A pass that ends an advance also copies every force to pair_fxy_ and
   // pair_ft_, which the observables read.
   struct PairRing {
-    bool on = false;
-    bool slotted = false;  // contacts_.incident holds slots
+    bool on = false;  // and then contacts_.incident holds slots
     long mask = 0;
     std::vector<std::pair<long, long>> runs;
     std::vector<long> run_slot;  // each run's first slot
