@@ -1,6 +1,7 @@
 // The CI scenes of the determinism tests (tests/test_determinism.cpp and
 // tests/test_vector_kernels.cpp): each with its pinned golden digest, the tracer pulled with
-// 0.5, and a comparison of two engines' contact changes.
+// 0.5, and a comparison of two engines' contact changes. A deliberate physics change must
+// update the golden values here, visibly, in review.
 #pragma once
 #include <gtest/gtest.h>
 

@@ -1,7 +1,8 @@
 // Determinism promises (ARCHITECTURE.md): the same scene gives the same state digest on
 // every repeat, for any thread count (P3), for any Verlet skin (list rebuild timing is
 // invisible), and equal to a pinned golden value (P4). A deliberate physics change must
-// update the golden values here, visibly, in review.
+// update the golden values (tests/determinism_scenes.hpp), visibly, in review. The vector
+// kernels and the pair ring: tests/test_vector_kernels.cpp.
 #include <gtest/gtest.h>
 
 #include <algorithm>
